@@ -1,0 +1,238 @@
+"""The object and the constrained-Lagrangian contact force (eqs. 5-9), roughness and texture
+(eqs. 10-15).
+
+The object is a mass-spring-damper along the surface normal (eq. 5); keeping the stylus on it
+means the device obeys m phi'' + b phi' + k phi = 0 (eq. 6). Writing the contact term of eq. (1)
+as J_phi^T lambda, f_r = N lambda, the multiplier that enforces eq. (6) given the applied torque
+is eq. (9) (MODEL-NOTES §5):
+
+    lambda = [(-b phi' - k phi)/m - J_phi' qd - J_phi M^-1 (tau - h)] / (J_phi M^-1 J_phi^T)
+
+with h = (B0 + C) qd + G and J_phi = grad(phi)^T J. The normaliser N is selectable:
+
+* ``"newton"`` (default): N = |grad phi|, so J_phi^T / N f_r = J^T n f_r and f_r is the normal
+  force at the stylus tip in newtons (the unit a user reads and the paper's f_d = 5 N means);
+* ``"paper"``: N = ||J_phi J_phi^T|| as printed in eqs. (1), (9), (15).
+
+The contact is unilateral: where the multiplier comes out negative the surface would have to
+hold the stylus (adhesion), so the stylus leaves it instead (f_r = 0). It is active only within
+the band phi <= epsilon (phase b/c of the switching algorithm).
+
+Roughness (eqs. 10-13a): sliding friction f_T = mu W along -v_t (W = f_r the load, v_t the tip's
+tangential velocity, its direction smoothed over ``slip_velocity``; mu = s / P_m of eq. 12 is
+dimensionless), mapped to joints as tau_r = J^T f_T (eq. 13a). It is linear in f_r, so it is
+solved together with the multiplier (the full eq. 15) rather than lagged.
+
+Texture (eq. 14): tau_tex = Amp (sin(2 pi f t) + 1) as printed, in time, or a spatial texture
+Amp (sin(2 pi s / period) + 1) with s the position along ``texture_direction`` (a texture is a
+property of the surface: period in metres). It acts along the normal, into the object, like a
+pressing torque: tau_tex = -J_phi^T / N * T, so in contact it shows one-for-one in f_r (eq. 15).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .device import coriolis_qd, gravity3, jacobian9, jdot_qdot, mass4, minv_apply
+from .jit import njit
+
+TEXTURE_KINDS = {"none": 0, "time": 1, "spatial": 2}
+NORMALISERS = {"newton": 0, "paper": 1}
+
+# Layout of the packed object vector ``op``.
+OP_M, OP_B, OP_K, OP_MU, OP_VSLIP = 0, 1, 2, 3, 4
+OP_TEX, OP_TAMP, OP_TFREQ, OP_TPER = 5, 6, 7, 8
+OP_TDIR = 9  # 9, 10, 11
+OP_NORM, OP_EPS = 12, 13
+OP_SIZE = 14
+
+
+@dataclass
+class ObjectParams:
+    """The object explored: its lumped normal dynamics (eq. 5), roughness and texture.
+
+    Attributes:
+        m: object mass [kg] (> 0).
+        b: object damping [N s/m] (>= 0).
+        k: object stiffness [N/m] (>= 0).
+        mu: friction coefficient s/P_m of eq. (12) [-], 0 = frictionless (shape only).
+        slip_velocity: speed below which friction direction is smoothed [m/s] (> 0).
+        texture: "none", "time" (eq. 14 as printed) or "spatial" (period in metres).
+        texture_amp: Amp of eq. (14): half the peak texture force [N] (>= 0).
+        texture_freq: f of eq. (14) [Hz] (time texture).
+        texture_period: spatial period along ``texture_direction`` [m] (spatial texture).
+        texture_direction: direction along which the spatial texture varies [-].
+        normaliser: "newton" (f_r in N at the tip) or "paper" (||J_phi J_phi^T|| as printed).
+        epsilon: contact band of the switching algorithm [m] (phase b is |phi| <= epsilon).
+    """
+
+    m: float = 0.1
+    b: float = 30.0
+    k: float = 2000.0
+    mu: float = 0.0
+    slip_velocity: float = 1e-3
+    texture: str = "none"
+    texture_amp: float = 0.0
+    texture_freq: float = 10.0
+    texture_period: float = 0.01
+    texture_direction: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    normaliser: str = "newton"
+    epsilon: float = 1e-6
+
+    def __post_init__(self) -> None:
+        def rng(name, v, lo, hi, lo_open=False):
+            ok = isinstance(v, (int, float)) and math.isfinite(v) and (
+                (v > lo) if lo_open else (v >= lo)) and v <= hi
+            if not ok:
+                left = "(" if lo_open else "["
+                raise ValueError(f"{name} = {v!r} is not allowed: it must lie in {left}{lo}, {hi}]")
+
+        rng("m", self.m, 0.0, 1e3, lo_open=True)
+        rng("b", self.b, 0.0, 1e6)
+        rng("k", self.k, 0.0, 1e8)
+        rng("mu", self.mu, 0.0, 2.0)
+        rng("slip_velocity", self.slip_velocity, 0.0, 1.0, lo_open=True)
+        rng("texture_amp", self.texture_amp, 0.0, 20.0)
+        rng("texture_freq", self.texture_freq, 0.0, 500.0)
+        rng("texture_period", self.texture_period, 0.0, 1.0, lo_open=True)
+        rng("epsilon", self.epsilon, 0.0, 1e-2)
+        if self.texture not in TEXTURE_KINDS:
+            raise ValueError(
+                f"texture = {self.texture!r} is not allowed: choose one of {list(TEXTURE_KINDS)}")
+        if self.normaliser not in NORMALISERS:
+            raise ValueError(
+                f"normaliser = {self.normaliser!r} is not allowed: choose one of "
+                f"{list(NORMALISERS)}")
+        d = np.asarray(self.texture_direction, float)
+        if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) < 1e-9:
+            raise ValueError(
+                f"texture_direction = {self.texture_direction!r} is not allowed: "
+                "it must be 3 finite numbers, not all zero")
+        self.texture_direction = tuple(float(v) for v in d / np.linalg.norm(d))
+
+    def pack(self) -> np.ndarray:
+        op = np.zeros(OP_SIZE)
+        op[OP_M], op[OP_B], op[OP_K] = self.m, self.b, self.k
+        op[OP_MU], op[OP_VSLIP] = self.mu, self.slip_velocity
+        op[OP_TEX] = TEXTURE_KINDS[self.texture]
+        op[OP_TAMP], op[OP_TFREQ], op[OP_TPER] = (
+            self.texture_amp, self.texture_freq, self.texture_period)
+        op[OP_TDIR:OP_TDIR + 3] = self.texture_direction
+        op[OP_NORM] = NORMALISERS[self.normaliser]
+        op[OP_EPS] = self.epsilon
+        return op
+
+
+@njit
+def texture_value(op, t, x, y, z):
+    """Texture force T of eq. (14) [N]: Amp (sin(2 pi f t) + 1), or its spatial version."""
+    kind = op[OP_TEX]
+    if kind == 1.0:
+        return op[OP_TAMP] * (math.sin(2.0 * math.pi * op[OP_TFREQ] * t) + 1.0)
+    if kind == 2.0:
+        s = op[OP_TDIR] * x + op[OP_TDIR + 1] * y + op[OP_TDIR + 2] * z
+        return op[OP_TAMP] * (math.sin(2.0 * math.pi * s / op[OP_TPER]) + 1.0)
+    return 0.0
+
+
+@njit
+def normaliser(op, gnorm, jp1, jp2, jp3):
+    """N of J_phi^T / N: |grad phi| ("newton") or ||J_phi J_phi^T|| ("paper")."""
+    if op[OP_NORM] == 1.0:
+        return jp1 * jp1 + jp2 * jp2 + jp3 * jp3
+    return gnorm
+
+
+@njit
+def constrained_dynamics(dp, op, t, q1, q2, q3, w1, w2, w3, t1, t2, t3, x, y, z, surf):
+    """Joint accelerations of the DAE (1)-(2) with the full constrained Lagrangian (eq. 15).
+
+    ``t1..t3`` is every applied joint torque except contact (control, friction, stops);
+    ``x, y, z`` the tip position and ``surf`` the 10-tuple of ``surface_eval`` there. Returns
+    (qdd1, qdd2, qdd3, f_r, f_T, phi, phidot) with f_r = 0 when the contact is not active.
+    """
+    J = jacobian9(dp, q1, q2, q3)
+    vx = J[0] * w1 + J[1] * w2 + J[2] * w3
+    vy = J[3] * w1 + J[4] * w2 + J[5] * w3
+    vz = J[6] * w1 + J[7] * w2 + J[8] * w3
+    m11, m22, m23, m33 = mass4(dp, q2, q3)
+    c1, c2, c3 = coriolis_qd(dp, q2, q3, w1, w2, w3)
+    _, g2, g3 = gravity3(dp, q2, q3)
+    # r = tau - h with h = C qd + G (B0 qd is a passive torque inside t1..t3)
+    r1, r2, r3 = t1 - c1, t2 - c2 - g2, t3 - c3 - g3
+    phi = surf[0]
+    gx, gy, gz = surf[1], surf[2], surf[3]
+    phid = gx * vx + gy * vy + gz * vz
+    a1, a2, a3 = minv_apply(m11, m22, m23, m33, r1, r2, r3)
+    if phi > op[OP_EPS]:
+        return a1, a2, a3, 0.0, 0.0, phi, phid
+    gn = math.sqrt(gx * gx + gy * gy + gz * gz)
+    # J_phi = grad(phi)^T J  (1 x 3)
+    jp1 = gx * J[0] + gy * J[3] + gz * J[6]
+    jp2 = gx * J[1] + gy * J[4] + gz * J[7]
+    jp3 = gx * J[2] + gy * J[5] + gz * J[8]
+    N = normaliser(op, gn, jp1, jp2, jp3)
+    # J_phi' qd = xd^T H xd + grad(phi) . (J' qd)
+    ax, ay, az = jdot_qdot(dp, q1, q2, q3, w1, w2, w3)
+    jpdqd = (surf[4] * vx * vx + surf[7] * vy * vy + surf[9] * vz * vz
+             + 2.0 * (surf[5] * vx * vy + surf[6] * vx * vz + surf[8] * vy * vz)
+             + gx * ax + gy * ay + gz * az)
+    # texture (eq. 14) as a pressing torque -J_phi^T / N * T, only while in contact
+    T = texture_value(op, t, x, y, z)
+    e1, e2, e3 = r1 - jp1 * T / N, r2 - jp2 * T / N, r3 - jp3 * T / N
+    # roughness (eq. 13, 13a): f_T = -mu f_r vt_hat, vt_hat the smoothed sliding direction
+    mu = op[OP_MU]
+    nx, ny, nz = gx / gn, gy / gn, gz / gn
+    vn = vx * nx + vy * ny + vz * nz
+    tx, ty, tz = vx - vn * nx, vy - vn * ny, vz - vn * nz
+    vs = op[OP_VSLIP]
+    inv = 1.0 / math.sqrt(tx * tx + ty * ty + tz * tz + vs * vs)
+    tx, ty, tz = tx * inv, ty * inv, tz * inv
+    # contact generalised force W^T lambda, W^T = J_phi^T - mu N J^T vt_hat
+    k1 = mu * N * (J[0] * tx + J[3] * ty + J[6] * tz)
+    k2 = mu * N * (J[1] * tx + J[4] * ty + J[7] * tz)
+    k3 = mu * N * (J[2] * tx + J[5] * ty + J[8] * tz)
+    W1, W2, W3 = jp1 - k1, jp2 - k2, jp3 - k3
+    b1, b2, b3 = minv_apply(m11, m22, m23, m33, e1, e2, e3)
+    u1, u2, u3 = minv_apply(m11, m22, m23, m33, W1, W2, W3)
+    d0m = minv_apply(m11, m22, m23, m33, jp1, jp2, jp3)
+    d0 = jp1 * d0m[0] + jp2 * d0m[1] + jp3 * d0m[2]
+    dW = jp1 * u1 + jp2 * u2 + jp3 * u3
+    if dW < 0.2 * d0:  # friction so large the contact would jam (Painleve): bound it
+        dW = 0.2 * d0
+    rhs = -(op[OP_B] * phid + op[OP_K] * phi) / op[OP_M] - jpdqd
+    lam = (rhs - (jp1 * b1 + jp2 * b2 + jp3 * b3)) / dW
+    if lam <= 0.0:  # unilateral: the stylus leaves the surface
+        return a1, a2, a3, 0.0, 0.0, phi, phid
+    f_r = N * lam
+    return (b1 + u1 * lam, b2 + u2 * lam, b3 + u3 * lam, f_r,
+            mu * f_r * math.sqrt(tx * tx + ty * ty + tz * tz), phi, phid)
+
+
+def contact_force_eq9(device, surface, obj: ObjectParams, q, qd, tau) -> float:
+    """f_r of eq. (9) computed literally with numpy (no roughness, no texture).
+
+    An independent, readable transcription used to check the compiled solver: returns the
+    multiplier's f_r, negative values included (the unilateral cut is not applied here).
+    """
+    q, qd, tau = (np.asarray(v, float) for v in (q, qd, tau))
+    x = device.forward_kinematics(q)
+    J = device.jacobian(q)
+    grad = surface.gradient(x)
+    H = surface.hessian(x)
+    J_phi = grad @ J
+    xdot = J @ qd
+    phi = surface.phi(x)
+    phidot = grad @ xdot
+    J_phi_dot_qd = xdot @ H @ xdot + grad @ device.jacobian_dot_qdot(q, qd)
+    M = device.mass_matrix(q)
+    Minv = np.linalg.inv(M)
+    B0 = np.diag(device.params.B0)
+    h = (B0 + device.coriolis(q, qd)) @ qd + device.gravity(q)
+    norm = float(np.linalg.norm(grad)) if obj.normaliser == "newton" else float(J_phi @ J_phi)
+    m, b, k = obj.m, obj.b, obj.k
+    return float(norm / (m * J_phi @ Minv @ J_phi) * (
+        -b * phidot - k * phi - m * J_phi_dot_qd + m * J_phi @ Minv @ (h - tau)))

@@ -1,0 +1,261 @@
+"""Constraint surfaces phi(x) = 0 of eq. (2), with gradient and Hessian (for J_phi and J_phi').
+
+Convention: phi > 0 outside the object (free space), phi < 0 inside (penetration, phase c);
+grad phi points out of the object. All coordinates in the world frame of
+:mod:`haptic_model.device` [m].
+
+Each surface packs into ``(kind, sp, grid)`` for the compiled kernel :func:`surface_eval`:
+``kind`` an int, ``sp`` a float vector of parameters (layout ``SP_*``), ``grid`` a 3-D float
+array (the sampled signed distance of a mesh; a 1x1x1 dummy for analytic surfaces).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .jit import njit
+from .mesh_sdf import mesh_sdf_eval
+
+KIND_PLANE, KIND_SPHERE, KIND_WAVY, KIND_MESH = 0, 1, 2, 3
+KINDS = {"plane": KIND_PLANE, "sphere": KIND_SPHERE, "wavy": KIND_WAVY, "mesh": KIND_MESH}
+
+# Layout of ``sp``.
+SP_P = 0  # 0..2: plane point / sphere centre / wavy origin
+SP_N = 3  # 3..5: plane unit normal
+SP_R = 6  # sphere radius
+SP_A = 7  # wavy amplitude
+SP_LX = 8  # wavy wavelength along x
+SP_LY = 9  # wavy wavelength along y (0 = no variation along y)
+SP_MESH = 10  # 10..: mesh SDF grid description (origin 3, spacing 1, shape 3)
+SP_SIZE = 20
+
+_DUMMY_GRID = np.zeros((1, 1, 1))
+
+
+@njit
+def _plane_eval(sp, x, y, z):
+    nx, ny, nz = sp[SP_N], sp[SP_N + 1], sp[SP_N + 2]
+    phi = nx * (x - sp[SP_P]) + ny * (y - sp[SP_P + 1]) + nz * (z - sp[SP_P + 2])
+    return phi, nx, ny, nz, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+
+
+@njit
+def _sphere_eval(sp, x, y, z):
+    dx, dy, dz = x - sp[SP_P], y - sp[SP_P + 1], z - sp[SP_P + 2]
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if d < 1e-12:
+        d = 1e-12
+    ux, uy, uz = dx / d, dy / d, dz / d
+    inv = 1.0 / d
+    return (d - sp[SP_R], ux, uy, uz,
+            (1.0 - ux * ux) * inv, -ux * uy * inv, -ux * uz * inv,
+            (1.0 - uy * uy) * inv, -uy * uz * inv, (1.0 - uz * uz) * inv)
+
+
+@njit
+def _wavy_eval(sp, x, y, z):
+    a = sp[SP_A]
+    kx = 2.0 * math.pi / sp[SP_LX]
+    ly = sp[SP_LY]
+    ky = 2.0 * math.pi / ly if ly > 0.0 else 0.0
+    u, v = kx * (x - sp[SP_P]), ky * (y - sp[SP_P + 1])
+    su, cu, sv, cv = math.sin(u), math.cos(u), math.sin(v), math.cos(v)
+    h = a * su * cv
+    hx, hy = a * kx * cu * cv, -a * ky * su * sv
+    hxx, hxy, hyy = -a * kx * kx * su * cv, -a * kx * ky * cu * sv, -a * ky * ky * su * cv
+    return z - sp[SP_P + 2] - h, -hx, -hy, 1.0, -hxx, -hxy, 0.0, -hyy, 0.0, 0.0
+
+
+@njit
+def surface_eval(kind, sp, grid, x, y, z):
+    """phi(x), grad phi and the Hessian (xx, xy, xz, yy, yz, zz) of eq. (2) at one point."""
+    if kind == KIND_PLANE:
+        return _plane_eval(sp, x, y, z)
+    if kind == KIND_SPHERE:
+        return _sphere_eval(sp, x, y, z)
+    if kind == KIND_WAVY:
+        return _wavy_eval(sp, x, y, z)
+    return mesh_sdf_eval(sp, grid, x, y, z)
+
+
+def _finite(name, value):
+    if not np.all(np.isfinite(np.asarray(value, float))):
+        raise ValueError(f"{name} = {value!r} is not allowed: it must be finite")
+
+
+@dataclass
+class Surface:
+    """Base of the constraint surfaces: numpy access to the kernel and a display mesh."""
+
+    def pack(self) -> tuple[int, np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def _eval(self, x):
+        kind, sp, grid = self.pack()
+        x = np.asarray(x, float)
+        return surface_eval(kind, sp, grid, x[0], x[1], x[2])
+
+    def phi(self, x) -> float:
+        """phi(x) [m-like]: > 0 outside, < 0 inside."""
+        return float(self._eval(x)[0])
+
+    def gradient(self, x) -> np.ndarray:
+        """grad phi, shape (3,)."""
+        return np.array(self._eval(x)[1:4])
+
+    def hessian(self, x) -> np.ndarray:
+        """Hessian of phi, shape (3, 3)."""
+        _, _, _, _, xx, xy, xz, yy, yz, zz = self._eval(x)
+        return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+
+    def mesh(self):
+        """A trimesh.Trimesh of the surface for display."""
+        raise NotImplementedError
+
+
+@dataclass
+class Plane(Surface):
+    """Plane through ``point`` with outward unit ``normal`` (phi = n . (x - p)).
+
+    Attributes:
+        point: a point of the plane [m].
+        normal: outward normal (normalised on construction) [-].
+        size: side of the displayed square patch [m].
+    """
+
+    point: tuple[float, float, float] = (0.16, 0.0, -0.10)
+    normal: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    size: float = 0.2
+
+    def __post_init__(self):
+        _finite("point", self.point)
+        n = np.asarray(self.normal, float)
+        _finite("normal", n)
+        norm = float(np.linalg.norm(n))
+        if norm < 1e-9:
+            raise ValueError(f"normal = {self.normal!r} is not allowed: it must be non-zero")
+        self.normal = tuple(float(v) for v in n / norm)
+        self.point = tuple(float(v) for v in self.point)
+        if not self.size > 0:
+            raise ValueError(f"size = {self.size!r} is not allowed: it must be > 0 m")
+
+    def pack(self):
+        sp = np.zeros(SP_SIZE)
+        sp[SP_P:SP_P + 3] = self.point
+        sp[SP_N:SP_N + 3] = self.normal
+        return KIND_PLANE, sp, _DUMMY_GRID
+
+    def mesh(self, divisions: int = 24):
+        import trimesh
+
+        n = np.asarray(self.normal)
+        a = np.cross(n, [1.0, 0.0, 0.0])
+        if np.linalg.norm(a) < 1e-6:
+            a = np.cross(n, [0.0, 1.0, 0.0])
+        a /= np.linalg.norm(a)
+        b = np.cross(n, a)
+        s = np.linspace(-self.size / 2, self.size / 2, divisions + 1)
+        uu, vv = np.meshgrid(s, s, indexing="ij")
+        verts = np.asarray(self.point) + uu.reshape(-1, 1) * a + vv.reshape(-1, 1) * b
+        faces = _grid_faces(divisions + 1, divisions + 1)
+        return trimesh.Trimesh(verts, faces, process=False)
+
+
+@dataclass
+class Sphere(Surface):
+    """Sphere of ``radius`` about ``center`` (phi = |x - c| - R, a signed distance).
+
+    Attributes:
+        center: centre [m].
+        radius: radius [m].
+    """
+
+    center: tuple[float, float, float] = (0.16, 0.0, -0.16)
+    radius: float = 0.06
+
+    def __post_init__(self):
+        _finite("center", self.center)
+        self.center = tuple(float(v) for v in self.center)
+        if not (self.radius > 0 and math.isfinite(self.radius)):
+            raise ValueError(f"radius = {self.radius!r} is not allowed: it must be > 0 m")
+
+    def pack(self):
+        sp = np.zeros(SP_SIZE)
+        sp[SP_P:SP_P + 3] = self.center
+        sp[SP_R] = self.radius
+        return KIND_SPHERE, sp, _DUMMY_GRID
+
+    def mesh(self):
+        import trimesh
+
+        m = trimesh.creation.icosphere(subdivisions=4, radius=self.radius)
+        m.apply_translation(self.center)
+        return m
+
+
+@dataclass
+class Wavy(Surface):
+    """Sinusoidal surface z = z0 + A sin(2 pi (x - x0)/lx) cos(2 pi (y - y0)/ly).
+
+    phi = z - height(x, y); ``wavelength_y = 0`` makes it vary along x only.
+
+    Attributes:
+        origin: (x0, y0, z0) [m].
+        amplitude: A [m].
+        wavelength_x: lx [m].
+        wavelength_y: ly [m] (0 = constant along y).
+        size: side of the displayed patch [m].
+    """
+
+    origin: tuple[float, float, float] = (0.16, 0.0, -0.10)
+    amplitude: float = 0.005
+    wavelength_x: float = 0.05
+    wavelength_y: float = 0.0
+    size: float = 0.2
+
+    def __post_init__(self):
+        _finite("origin", self.origin)
+        self.origin = tuple(float(v) for v in self.origin)
+        if not (self.amplitude >= 0 and math.isfinite(self.amplitude)):
+            raise ValueError(f"amplitude = {self.amplitude!r} is not allowed: it must be >= 0 m")
+        if not self.wavelength_x > 0:
+            raise ValueError(
+                f"wavelength_x = {self.wavelength_x!r} is not allowed: it must be > 0 m")
+        if not self.wavelength_y >= 0:
+            raise ValueError(
+                f"wavelength_y = {self.wavelength_y!r} is not allowed: it must be >= 0 m "
+                "(0 = no variation along y)")
+
+    def pack(self):
+        sp = np.zeros(SP_SIZE)
+        sp[SP_P:SP_P + 3] = self.origin
+        sp[SP_A] = self.amplitude
+        sp[SP_LX] = self.wavelength_x
+        sp[SP_LY] = self.wavelength_y
+        return KIND_WAVY, sp, _DUMMY_GRID
+
+    def mesh(self, divisions: int = 80):
+        import trimesh
+
+        x0, y0, _ = self.origin
+        s = np.linspace(-self.size / 2, self.size / 2, divisions + 1)
+        xx, yy = np.meshgrid(x0 + s, y0 + s, indexing="ij")
+        zz = np.empty_like(xx)
+        kind, sp, grid = self.pack()
+        for i in range(xx.shape[0]):
+            for j in range(xx.shape[1]):
+                # phi is z - h(x, y): h = z - phi at z = 0
+                zz[i, j] = -surface_eval(kind, sp, grid, xx[i, j], yy[i, j], 0.0)[0]
+        verts = np.column_stack([xx.ravel(), yy.ravel(), zz.ravel()])
+        return trimesh.Trimesh(verts, _grid_faces(divisions + 1, divisions + 1), process=False)
+
+
+def _grid_faces(nu: int, nv: int) -> np.ndarray:
+    """Two triangles per cell of an nu x nv vertex grid (row-major), normals towards +n."""
+    idx = np.arange(nu * nv).reshape(nu, nv)
+    a, b = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel()
+    c, d = idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    return np.concatenate([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
