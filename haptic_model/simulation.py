@@ -399,6 +399,38 @@ def initial_state(cfg: LabConfig, surface, device: Phantom) -> np.ndarray:
         raise ValueError(f"initial tip position {np.round(x0, 4).tolist()} m: {exc}") from None
 
 
+@dataclass
+class PackedConfig:
+    """A checked configuration and its packed kernel arrays."""
+
+    cfg: LabConfig
+    device: Phantom
+    surface: object
+    arrays: dict
+
+
+def pack_config(cfg: LabConfig) -> PackedConfig:
+    """Validate ``cfg`` and pack it for :func:`run_loop`; raises ValueError on bad input."""
+    validate_workspace(cfg)
+    device = Phantom(cfg.device)
+    surface = cfg.surface.build(cfg.resolved_base())
+    kind, sp, grid = surface.pack()
+    tp, table = cfg.trajectory.pack(cfg.resolved_base())
+    g = cfg.guided
+    hp = np.zeros(HP_SIZE)
+    hp[HP_KH], hp[HP_BH] = g.hand_stiffness, g.hand_damping
+    hp[HP_DELAY] = round(g.delay / cfg.sim.dt)
+    hp[HP_ON] = float(g.enabled)
+    hp[HP_MAXW] = cfg.sim.max_joint_speed
+    arrays = dict(
+        dp=device.dp, dph=_jacobian_estimate(device.dp, cfg.controller.jacobian_error),
+        kind=kind, sp=sp, grid=grid, op=cfg.object.pack(),
+        cp=cfg.controller.pack(cfg.tbg), tp=tp, table=table,
+        dpl=device.dp, kindl=kind, spl=sp, gridl=grid, opl=g.local_object.pack(), hp=hp,
+    )
+    return PackedConfig(copy.deepcopy(cfg), device, surface, arrays)
+
+
 class Engine:
     """Packed parameters, state and log of one lab; steps the compiled loop.
 
@@ -420,25 +452,17 @@ class Engine:
 
         Everything is validated and packed first; on error nothing changes.
         """
-        validate_workspace(cfg)
-        device = Phantom(cfg.device)
-        surface = cfg.surface.build(cfg.resolved_base())
-        kind, sp, grid = surface.pack()
-        tp, table = cfg.trajectory.pack(cfg.resolved_base())
-        g = cfg.guided
-        hp = np.zeros(HP_SIZE)
-        hp[HP_KH], hp[HP_BH] = g.hand_stiffness, g.hand_damping
-        hp[HP_DELAY] = round(g.delay / cfg.sim.dt)
-        hp[HP_ON] = float(g.enabled)
-        hp[HP_MAXW] = cfg.sim.max_joint_speed
-        packed = dict(
-            dp=device.dp, dph=_jacobian_estimate(device.dp, cfg.controller.jacobian_error),
-            kind=kind, sp=sp, grid=grid, op=cfg.object.pack(),
-            cp=cfg.controller.pack(cfg.tbg), tp=tp, table=table,
-            dpl=device.dp, kindl=kind, spl=sp, gridl=grid, opl=g.local_object.pack(), hp=hp,
-        )
-        self.cfg = copy.deepcopy(cfg)
-        self.device, self.surface, self.p = device, surface, packed
+        self.apply_packed(pack_config(cfg))
+
+    def apply_packed(self, packed: PackedConfig) -> None:
+        """Install a configuration already checked by :func:`pack_config` (cheap)."""
+        was_guided = getattr(self, "cfg", None) is not None and self.cfg.guided.enabled
+        self.cfg, self.device, self.surface, self.p = (
+            packed.cfg, packed.device, packed.surface, packed.arrays)
+        if hasattr(self, "st") and self.cfg.guided.enabled and not was_guided:
+            # the local station appears where the remote is
+            self.st[ST_QL:ST_QL + 3] = self.st[ST_Q:ST_Q + 3]
+            self.st[ST_WL:ST_WL + 3] = 0.0
 
     def rearm(self) -> None:
         """Restart the TBG from the current instant at the next control step."""

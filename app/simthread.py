@@ -1,0 +1,270 @@
+"""The lab's background simulation thread: it owns stepping and pacing.
+
+The GUI never touches the engine directly: its callbacks validate a new configuration (so a bad
+value is refused at once with a message, and the running lab is untouched) and hand it over;
+the thread applies it before its next control step (the running compiled loop is interrupted
+at a step boundary). Drawing reads copies taken under the same lock the thread steps under, so
+it never sees a half-written row.
+
+Pacing: the thread keeps simulated time on the wall clock times ``speed`` (1 kHz control
+steps run in bursts of a few milliseconds, then it sleeps), or runs flat out with
+``speed = inf``. When it cannot keep up it says so (``lagging``) and re-anchors instead of
+piling up debt. A diverging state pauses the run with the reason; an unexpected exception is
+caught, reported in ``status()['error']`` and pauses the run: the thread and the server live on.
+The engine's log is a ring buffer, so memory stays flat however long the lab runs.
+
+This module does not import viser: the headless tests drive it directly.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+import traceback
+from collections import deque
+
+import numpy as np
+
+from haptic_model.config import LabConfig
+from haptic_model.simulation import COLUMNS, Engine, Run, pack_config, simulate
+
+BURST = 0.004  # wall seconds of simulated steps per burst at finite speed
+MAX_LAG = 0.25  # wall seconds behind before re-anchoring (and flagging lagging)
+FAST_CHUNK = 250  # steps per burst with speed = inf
+
+
+class SimThread:
+    """Run an :class:`~haptic_model.simulation.Engine` in the background, paced to the clock.
+
+    Args:
+        cfg: the configuration to start with (validated here: ValueError on bad input).
+        window: seconds of log kept (ring buffer) [s].
+        speed: simulated seconds per wall second (``math.inf`` = as fast as possible).
+        playing: start running (else paused).
+    """
+
+    def __init__(self, cfg: LabConfig, window: float = 120.0, speed: float = 1.0,
+                 playing: bool = True):
+        packed = pack_config(cfg)
+        simulate(packed.cfg, duration=2 * cfg.sim.dt)  # load the compiled loop before pacing
+        self.engine = Engine(packed.cfg, capacity=int(round(window / cfg.sim.dt)))
+        self._lock = threading.Lock()
+        self._wake = threading.Event()
+        self._pending: deque = deque()
+        self._stop = False
+        self._playing = playing
+        self._speed = self._check_speed(speed)
+        self._lagging = False
+        self._error = ""
+        self._rtf = 0.0
+        self._rtf_hist: deque = deque(maxlen=64)
+        self._applied_at: list[int] = []
+        self._busy_time = 0.0
+        self._thread = threading.Thread(target=self._run, name="haptic-lab-sim", daemon=True)
+
+    # ------------------------------------------------------------------ lifecycle
+    def start(self) -> SimThread:
+        self._thread.start()
+        return self
+
+    def stop(self, timeout: float = 1.0) -> bool:
+        """Stop the thread; True when it joined within ``timeout`` seconds."""
+        self._stop = True
+        self.engine.interrupt[0] = 1
+        self._wake.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout)
+        return not self._thread.is_alive()
+
+    @property
+    def alive(self) -> bool:
+        return self._thread.is_alive()
+
+    # ------------------------------------------------------------------ commands
+    @staticmethod
+    def _check_speed(speed: float) -> float:
+        speed = float(speed)
+        if not (speed == math.inf or (math.isfinite(speed) and 0.01 <= speed <= 100.0)):
+            raise ValueError(
+                f"speed = {speed!r} is not allowed: it must lie in [0.01, 100] or be inf "
+                "(as fast as possible)")
+        return speed
+
+    def _post(self, *cmd) -> None:
+        self._pending.append(cmd)
+        self.engine.interrupt[0] = 1
+        self._wake.set()
+
+    def set_config(self, cfg: LabConfig, rearm: bool = False, reset: bool = False) -> None:
+        """Validate ``cfg`` now (ValueError, nothing changes) and apply it at the next step.
+
+        ``rearm`` restarts the TBG from that instant; ``reset`` starts the run again.
+        """
+        packed = pack_config(cfg)
+        self._post("config", packed, rearm, reset)
+
+    def rearm(self) -> None:
+        """Restart the TBG (t0 = now) at the next control step."""
+        self._post("rearm")
+
+    def reset(self) -> None:
+        """Back to t = 0 (log cleared), keeping the configuration and play state."""
+        self._post("reset")
+
+    def play(self) -> None:
+        self._post("play", True)
+
+    def pause(self) -> None:
+        self._post("play", False)
+
+    def step_once(self, n: int = 1) -> None:
+        """Pause and advance exactly n control steps."""
+        if not (isinstance(n, int) and 1 <= n <= 100000):
+            raise ValueError(f"n = {n!r} is not allowed: an integer in [1, 100000]")
+        self._post("step", n)
+
+    def set_speed(self, speed: float) -> None:
+        self._post("speed", self._check_speed(speed))
+
+    def set_external(self, xd, vd, fd: float) -> None:
+        """Reference for trajectory kind "external" (the guide handle): X_d, Xdot_d, f_d."""
+        vals = np.concatenate([np.asarray(xd, float), np.asarray(vd, float), [float(fd)]])
+        if vals.shape != (7,) or not np.all(np.isfinite(vals)):
+            raise ValueError(f"external reference {vals.tolist()} must be 7 finite numbers")
+        with self._lock:
+            self.engine.ext[:] = vals
+
+    def wait_idle(self, timeout: float = 2.0) -> bool:
+        """Block until every posted command has been applied (for tests and scripts)."""
+        end = time.perf_counter() + timeout
+        while self._pending and time.perf_counter() < end:
+            time.sleep(0.001)
+        return not self._pending
+
+    # ------------------------------------------------------------------ reading
+    def status(self) -> dict:
+        eng = self.engine
+        with self._lock:
+            return {
+                "t": eng.t, "k": eng.k, "phase": eng.phase, "playing": self._playing,
+                "speed": self._speed, "rtf": self._rtf, "lagging": self._lagging,
+                "diverged": eng.diverged, "error": self._error, "alive": self.alive,
+                "span": (max(0.0, eng.t - eng.capacity * eng.cfg.sim.dt), eng.t),
+                "busy": self._busy_time,
+            }
+
+    @property
+    def applied_at(self) -> list[int]:
+        """Engine step index at which each posted configuration took effect."""
+        return list(self._applied_at)
+
+    @property
+    def config(self) -> LabConfig:
+        return self.engine.cfg
+
+    def window(self, seconds: float) -> dict[str, np.ndarray]:
+        """Columns of the last ``seconds`` of log (copies, consistent)."""
+        with self._lock:
+            n = int(seconds / self.engine.cfg.sim.dt)
+            rows = self.engine.rows(n)
+        return {name: rows[:, i] for i, name in enumerate(COLUMNS)}
+
+    def latest(self) -> dict[str, float]:
+        """The most recent logged row, plus the live state."""
+        with self._lock:
+            rows = self.engine.rows(1)
+            q = self.engine.st[0:3].copy()
+            ql = self.engine.st[7:10].copy()
+        out = {name: float(rows[0, i]) for i, name in enumerate(COLUMNS)} if len(rows) else {}
+        out["q_now"], out["q_local_now"] = q, ql
+        return out
+
+    def run_since_reset(self) -> Run:
+        """The run held in memory (since the last reset, up to the window) as a Run."""
+        with self._lock:
+            return self.engine.run()
+
+    # ------------------------------------------------------------------ the thread
+    def _apply_pending(self) -> None:
+        eng = self.engine
+        while self._pending:
+            cmd = self._pending.popleft()
+            kind = cmd[0]
+            if kind == "config":
+                _, packed, rearm, reset = cmd
+                eng.apply_packed(packed)
+                if reset:
+                    eng.reset()
+                    self._anchor()
+                elif rearm:
+                    eng.rearm()
+                self._applied_at.append(eng.k)
+            elif kind == "rearm":
+                eng.rearm()
+            elif kind == "reset":
+                eng.reset()
+                self._error = ""
+                self._anchor()
+            elif kind == "play":
+                self._playing = cmd[1]
+                if self._playing and eng.diverged:
+                    eng.reset()  # a diverged run restarts on play
+                self._anchor()
+            elif kind == "step":
+                self._playing = False
+                eng.interrupt[0] = 0
+                eng.step(cmd[1])
+            elif kind == "speed":
+                self._speed = cmd[1]
+                self._anchor()
+
+    def _anchor(self) -> None:
+        self._anchor_wall = time.perf_counter()
+        self._anchor_k = self.engine.k
+
+    def _run(self) -> None:
+        eng = self.engine
+        dt = eng.cfg.sim.dt
+        self._anchor()
+        last_k, last_wall = eng.k, time.perf_counter()
+        while not self._stop:
+            try:
+                with self._lock:
+                    eng.interrupt[0] = 0
+                    self._apply_pending()
+                if not self._playing:
+                    self._wake.wait(0.05)
+                    self._wake.clear()
+                    last_k, last_wall = eng.k, time.perf_counter()
+                    continue
+                now = time.perf_counter()
+                if self._speed == math.inf:
+                    n = FAST_CHUNK
+                else:
+                    due = self._anchor_k + int((now - self._anchor_wall) * self._speed / dt)
+                    n = due - eng.k
+                    if n * dt / self._speed > MAX_LAG:
+                        self._lagging = True
+                        self._anchor()
+                        n = int(BURST * self._speed / dt) + 1
+                    if n < max(1, int(BURST * self._speed / dt)):
+                        wait = (max(1, int(BURST * self._speed / dt)) - max(n, 0)) * dt
+                        self._wake.wait(min(wait / self._speed, 0.05))
+                        self._wake.clear()
+                        continue
+                t_busy = time.perf_counter()
+                with self._lock:
+                    eng.step(n)
+                self._busy_time += time.perf_counter() - t_busy
+                if eng.diverged:
+                    self._playing = False
+                now = time.perf_counter()
+                if now - last_wall >= 0.25:
+                    self._rtf = (eng.k - last_k) * dt / (now - last_wall)
+                    if self._speed != math.inf and self._rtf > 0.9 * self._speed:
+                        self._lagging = False
+                    last_k, last_wall = eng.k, now
+            except Exception:  # never let the thread die: report and pause
+                self._error = traceback.format_exc(limit=4)
+                self._playing = False
