@@ -24,6 +24,9 @@ Constrained motion, J_phi = grad(phi)^T J_hat, N the contact normaliser (see con
 ``sign = "tanh"`` replaces every sgn(s) by tanh(mu s) (the smooth input the paper claims);
 ``sign = "sgn"`` keeps the discontinuous signum. Every int sgn(.) is a controller state.
 
+In contact the position integral int sgn(S_q) is kept on the tangent plane (its normal part is
+dropped), since along the normal the force channel rules.
+
 Switching: phase a (phi > epsilon) free law; phase b (|phi| <= epsilon, collision) and phase c
 (phi < -epsilon, deformation) the constrained law, as long as the reference itself lies on or
 inside the object (phi(X_d) <= ``lift_band``; otherwise the free law lifts the stylus off).
@@ -233,6 +236,16 @@ def control_step(cp, op, dph, cs, t, dt, q1, q2, q3, w1, w2, w3,
         tau2 = -kd2 * (w2 - qr2) + jp2 * uf
         tau3 = -kd3 * (w3 - qr3) + jp3 * uf
         cs[CS_SIGF] += dt * sgn(cp, sqf)
+        # in contact the normal direction is force-controlled: keep the position integral on
+        # the tangent plane (no wind-up against the surface that would hold the stylus down
+        # at lift-off)
+        g2 = gx * gx + gy * gy + gz * gz
+        sn = (sqx * gx + sqy * gy + sqz * gz) / g2
+        sqx, sqy, sqz = sqx - sn * gx, sqy - sn * gy, sqz - sn * gz
+        pn = (cs[CS_SIGP] * gx + cs[CS_SIGP + 1] * gy + cs[CS_SIGP + 2] * gz) / g2
+        cs[CS_SIGP] -= pn * gx
+        cs[CS_SIGP + 1] -= pn * gy
+        cs[CS_SIGP + 2] -= pn * gz
     cs[CS_SIGP] += dt * sgn(cp, sqx)
     cs[CS_SIGP + 1] += dt * sgn(cp, sqy)
     cs[CS_SIGP + 2] += dt * sgn(cp, sqz)

@@ -7,14 +7,35 @@ is how a reader can step through it in a debugger.
 
 from __future__ import annotations
 
+import hashlib
 import os
+from pathlib import Path
 
 _DISABLED = os.environ.get("HAPTIC_LAB_NO_JIT", "") not in ("", "0")
+
+
+def _cache_dir() -> str:
+    """Compiled-code cache keyed by the kernels' source.
+
+    numba's own cache only notices edits to the file of the cached function, not to the
+    kernels it calls from other modules; keying the folder by a hash of every module here
+    makes any edit recompile.
+    """
+    h = hashlib.sha1()
+    for f in sorted(Path(__file__).resolve().parent.glob("*.py")):
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return str(base / "haptic-lab" / "numba" / h.hexdigest()[:16])
 
 try:  # pragma: no cover - exercised by whichever branch the machine takes
     if _DISABLED:
         raise ImportError
+    if "NUMBA_CACHE_DIR" not in os.environ:
+        os.environ["NUMBA_CACHE_DIR"] = _cache_dir()
     import numba as _numba
+
+    _numba.config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
 
     def njit(fn=None, **kw):
         """``numba.njit`` with the project's defaults (cached, fastmath off, no GIL)."""

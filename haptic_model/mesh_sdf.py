@@ -218,22 +218,6 @@ def check_watertight(mesh, name: str | None = None) -> None:
                          "closed, watertight triangle mesh")
 
 
-def _surface_samples(tri: np.ndarray, rho: float) -> tuple[np.ndarray, np.ndarray]:
-    """Points on the triangles no farther than ~rho apart, and their triangle index."""
-    edge = np.linalg.norm(tri[:, [1, 2, 0]] - tri, axis=2).max(axis=1)
-    m = np.clip(np.ceil(edge / rho), 1, 64).astype(int)
-    pts, lab = [], []
-    for mm in np.unique(m):
-        sel = np.nonzero(m == mm)[0]
-        a, b = np.meshgrid(np.arange(mm + 1), np.arange(mm + 1), indexing="ij")
-        keep = a + b <= mm
-        a, b = a[keep] / mm, b[keep] / mm
-        w = np.column_stack([1.0 - a - b, a, b])
-        pts.append(np.einsum("sk,tkd->tsd", w, tri[sel]).reshape(-1, 3))
-        lab.append(np.repeat(sel, len(w)))
-    return np.concatenate(pts), np.concatenate(lab)
-
-
 def _pair_distances(tri: np.ndarray, tid: np.ndarray, pts: np.ndarray) -> np.ndarray:
     import trimesh
 
@@ -295,9 +279,10 @@ def _tri_dist2(px, py, pz, tri, t):
 
 
 @njit
-def _band_dist2(tri, origin, h, band, d2):
-    """Every triangle visits the grid points of its bounding box grown by ``band``:
-    d2 becomes the exact squared distance wherever the surface is within ``band``."""
+def _band_dist2(tri, origin, h, band, d2, near):
+    """Every triangle visits the grid points of its bounding box grown by ``band``: d2
+    becomes the exact squared distance wherever the surface is within ``band``, ``near``
+    the index of the closest triangle (-1 where no triangle came)."""
     n0, n1, n2 = d2.shape
     for t in range(tri.shape[0]):
         lo0 = min(tri[t, 0, 0], tri[t, 1, 0], tri[t, 2, 0]) - band - origin[0]
@@ -317,31 +302,50 @@ def _band_dist2(tri, origin, h, band, d2):
                     e = _tri_dist2(px, py, origin[2] + k * h, tri, t)
                     if e < d2[i, j, k]:
                         d2[i, j, k] = e
+                        near[i, j, k] = t
 
 
-def _unsigned_distance(tri, origin, h, shape, band) -> np.ndarray:
+def _unsigned_distance(tri, origin, h, shape, band, passes: int = 3) -> np.ndarray:
     """Distance of every grid point to the triangles.
 
-    Exact within ``band`` of the surface (:func:`_band_dist2`); farther out the exact distance
-    to the triangles of the 4 nearest of a set of surface samples about h/2 apart (an upper
-    bound, off by a small fraction of h).
+    Exact within ``band`` of the surface (:func:`_band_dist2`). Farther out, the closest
+    triangle of the nearest grid point of the band (Euclidean distance transform) is the
+    candidate, refined by ``passes`` sweeps over the candidates of the 6 neighbours (closest-
+    triangle propagation): an upper bound on the distance, exact or off by a tiny fraction of h.
     """
-    from scipy.spatial import cKDTree
+    from scipy.ndimage import distance_transform_edt
 
-    d2 = np.full(tuple(int(n) for n in shape), np.inf)
-    _band_dist2(tri, np.asarray(origin, float), float(h), float(band), d2)
-    flat = np.sqrt(d2).ravel()
-    far = np.nonzero(~(flat <= band))[0]
-    if len(far):
-        samples, label = _surface_samples(tri, 0.5 * h)
-        k = min(4, len(samples))
-        idx = np.column_stack(np.unravel_index(far, d2.shape))
-        p = origin + idx * h
-        dist, nearest = cKDTree(samples).query(p, k=k)
-        dist, nearest = dist.reshape(len(far), k), nearest.reshape(len(far), k)
-        d = _pair_distances(tri, label[nearest].ravel(), np.repeat(p, k, axis=0))
-        flat[far] = np.minimum(d.reshape(-1, k).min(axis=1), dist[:, 0])
-    return flat.reshape(d2.shape)
+    shape = tuple(int(n) for n in shape)
+    d2 = np.full(shape, np.inf)
+    near = np.full(shape, -1, dtype=np.int64)
+    _band_dist2(tri, np.asarray(origin, float), float(h), float(band), d2, near)
+    dist = np.sqrt(d2)
+    if np.all(dist <= band):
+        return dist
+    exact = dist <= band
+    if not np.any(exact):  # a mesh far smaller than the grid step: its first vertex
+        near[:] = 0
+    else:  # candidates from the nearest grid point where the distance is known exactly
+        ind = distance_transform_edt(~exact, return_distances=False, return_indices=True)
+        near = near[ind[0], ind[1], ind[2]]
+    far = np.nonzero(~exact.ravel())[0]
+    fidx = np.column_stack(np.unravel_index(far, shape))
+    p = origin + fidx * h
+    near_f, dist_f = near.ravel(), dist.ravel()
+    dist_f[far] = _pair_distances(tri, near_f[far], p)
+    upper = np.array(shape) - 1
+    for _ in range(passes):
+        best, arg = dist_f[far].copy(), near_f[far].copy()
+        for axis in range(3):
+            for step in (-1, 1):
+                nb = fidx.copy()
+                nb[:, axis] = np.clip(nb[:, axis] + step, 0, upper[axis])
+                cand = near_f[np.ravel_multi_index(nb.T, shape)]
+                d = _pair_distances(tri, cand, p)
+                better = d < best
+                best[better], arg[better] = d[better], cand[better]
+        dist_f[far], near_f[far] = best, arg
+    return dist_f.reshape(shape)
 
 
 def _fix_isolated_signs(sdf: np.ndarray, h: float) -> int:
@@ -433,7 +437,7 @@ def build_sdf_grid(mesh, spacing: float | None = None, resolution: int = 48,
             pass
 
     tri = np.asarray(mesh.triangles, dtype=float)
-    dist = _unsigned_distance(tri, origin, spacing, shape, band=1.5 * spacing)
+    dist = _unsigned_distance(tri, origin, spacing, shape, band=2.5 * spacing)
     axes = [origin[a] + spacing * np.arange(shape[a]) for a in range(3)]
     pts = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     inside = np.asarray(mesh.contains(pts)).reshape(dist.shape)

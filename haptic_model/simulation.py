@@ -378,12 +378,18 @@ def _jacobian_estimate(dp: np.ndarray, err: float) -> np.ndarray:
     return dph
 
 
+def external_home(cfg: LabConfig) -> np.ndarray:
+    """Initial reference of kind "external" (before anyone writes it): at rest at (h, k, z1)."""
+    tr = cfg.trajectory
+    return np.array([tr.h, tr.k, tr.z1, 0.0, 0.0, 0.0, 0.0])
+
+
 def initial_state(cfg: LabConfig, surface, device: Phantom) -> np.ndarray:
     """q(0): the tip at X_d(0) + initial_offset (on the surface when starting in contact)."""
     tr = cfg.trajectory
     tp, table = tr.pack(cfg.resolved_base())
     kind, sp, grid = surface.pack()
-    ext = np.zeros(7)
+    ext = external_home(cfg)
     xd = np.array(desired(tp, table, ext, 0.0)[:3])
     if tr.on_surface:
         xd = np.array(project_on_surface(kind, sp, grid, *xd, 0.0, 0.0, 0.0)[:3])
@@ -442,7 +448,7 @@ class Engine:
         self.capacity = int(capacity or round(cfg.sim.duration / cfg.sim.dt) + 1)
         self.log = np.full((self.capacity, NCOL), np.nan)
         self.interrupt = np.zeros(1, np.int64)
-        self.ext = np.zeros(7)
+        self.ext = external_home(cfg)
         self.configure(cfg)
         self.reset()
 
@@ -530,12 +536,10 @@ def validate_workspace(cfg: LabConfig, samples: int = 400) -> None:
     Samples X_d(t) over the run and raises ValueError naming the time, the point and the reach.
     """
     tr = cfg.trajectory
-    if tr.kind == "external":
-        return
     dev = cfg.device
     reach = dev.l1 + dev.l2
     tp, table = tr.pack(cfg.resolved_base())
-    ext = np.zeros(7)
+    ext = external_home(cfg)
     for t in np.linspace(0.0, cfg.sim.duration, samples):
         x = np.array(desired(tp, table, ext, float(t))[:3])
         d = float(np.linalg.norm(x))

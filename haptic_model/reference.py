@@ -1,0 +1,235 @@
+"""An independent, slow, stiff-solver reference for the fixed-step engine (validation only).
+
+:func:`simulate_reference` runs the same experiment as :func:`haptic_model.simulation.simulate`
+for a non-guided configuration, but integrates the PLANT differently:
+
+* the controller is the SAME discrete law: :func:`haptic_model.controllers.control_step` with the
+  same packed arrays, called once per control period dt with the sensors read at the control
+  instant t_k = k dt (q, qd, x(q), xdot = J qd, phi and its derivatives at x, phi(X_d)), the
+  torque held over [t_k, t_k + dt] (zero-order hold) and the force sensor equal to the contact
+  force at t_k computed with the PREVIOUS torque (0 at k = 0), exactly as
+  :func:`haptic_model.simulation.run_loop` does;
+* the plant over each control period is integrated by :func:`scipy.integrate.solve_ivp`
+  (``Radau`` by default, stiff, tight tolerances) instead of fixed-step RK4;
+* the plant's right-hand side is written here in numpy and matrix form: M(q), C(q, qd), G(q),
+  the passive joint torques (viscous B0, Coulomb, hard stops) and J(q), J'(q, qd) qd from the
+  numpy methods of :class:`haptic_model.Phantom`; phi, grad phi and the Hessian from the
+  :class:`~haptic_model.surfaces.Surface` methods; and the contact multiplier written out from
+  eq. (9) / (15) (MODEL-NOTES §5), not from the compiled ``contact.constrained_dynamics``.
+
+Contact model (the one ``contact.py`` documents, in matrix form). With h = C qd + G - tau_p
+(tau_p the passive torques, B0 among them), J_phi = grad(phi)^T J and N the normaliser
+(|grad phi| for "newton", ||J_phi J_phi^T|| for "paper"), the contact acts as W^T lambda with
+
+    W^T = J_phi^T - mu N J^T vt_hat          (roughness, eq. 13a: tau_r = J^T f_T,
+                                               f_T = -mu f_r vt_hat, vt_hat = v_t / sqrt(|v_t|^2 + v_s^2))
+
+and texture T(t, x) (eq. 14, time or spatial) as the pressing torque -J_phi^T T / N. Requiring
+m phi'' + b phi' + k phi = 0 (eq. 6) with phi'' = J_phi qdd + J_phi' qd gives
+
+    lambda = [(-b phi' - k phi)/m - J_phi' qd - J_phi M^-1 e] / (J_phi M^-1 W^T),
+    e = tau - h - J_phi^T T / N,   qdd = M^-1 (e + W^T lambda),   f_r = N lambda,
+
+which for mu = 0 and T = 0 is eq. (9) literally. As in ``contact.py`` the denominator is bounded
+below by 0.2 J_phi M^-1 J_phi^T (friction so large that the contact would jam, Painleve), the
+contact is active only for phi <= epsilon, and it is unilateral: lambda <= 0 means the stylus
+leaves (f_r = 0, free dynamics, no texture).
+
+Discontinuities. Contact on/off (phi crossing epsilon, lambda crossing 0), the unilateral cut
+and the hard stops are evaluated inside the right-hand side, per call. The solver is NOT told
+where they are (no event location): within one control period it steps through a switch with
+its error control shrinking the step around it, which costs accuracy of order of the local
+tolerance times the jump, not the method order. Runs that stay in contact (the ``paper``
+preset) or in free space see no switch at all. The controller's own switches (phase, mode,
+saturation) happen only at control instants, where the integration restarts anyway.
+
+Cost: a few seconds to a minute for 1-3 s of simulated time (pure Python right-hand side).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .config import LabConfig
+from .controllers import CS_MODE, CS_REARM, CS_SIZE, control_step
+from .device import DP_L1, DP_L2, Phantom
+from .simulation import COLUMNS, DIVERGED, Run, initial_state, project_on_surface
+from .trajectories import TP_ONS, desired
+
+__all__ = ["ReferencePlant", "simulate_reference"]
+
+
+class ReferencePlant:
+    """The DAE (1)-(2) with the contact multiplier of eq. (9)/(15), in plain numpy.
+
+    ``rates(t, q, qd, tau)`` returns (qdd, f_r, f_T, phi, phidot).
+    """
+
+    def __init__(self, device: Phantom, surface, obj):
+        self.dev = device
+        self.surface = surface
+        self.obj = obj
+        self.direction = np.asarray(obj.texture_direction, float)
+
+    def texture(self, t: float, x: np.ndarray) -> float:
+        """T of eq. (14) [N]: Amp (sin(2 pi f t) + 1), or Amp (sin(2 pi s / period) + 1)."""
+        o = self.obj
+        if o.texture == "time":
+            return o.texture_amp * (math.sin(2.0 * math.pi * o.texture_freq * t) + 1.0)
+        if o.texture == "spatial":
+            s = float(self.direction @ x)
+            return o.texture_amp * (math.sin(2.0 * math.pi * s / o.texture_period) + 1.0)
+        return 0.0
+
+    def rates(self, t: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray):
+        dev, srf, o = self.dev, self.surface, self.obj
+        x = dev.forward_kinematics(q)
+        J = dev.jacobian(q)
+        M = dev.mass_matrix(q)
+        h = dev.coriolis(q, qd) @ qd + dev.gravity(q) - dev.friction(q, qd)
+        f = tau - h
+        phi = srf.phi(x)
+        grad = srf.gradient(x)
+        xdot = J @ qd
+        phidot = float(grad @ xdot)
+        free = np.linalg.solve(M, f)
+        if phi > o.epsilon:
+            return free, 0.0, 0.0, phi, phidot
+        H = srf.hessian(x)
+        gnorm = float(np.linalg.norm(grad))
+        J_phi = grad @ J
+        N = gnorm if o.normaliser == "newton" else float(J_phi @ J_phi)
+        J_phi_dot_qd = float(xdot @ H @ xdot + grad @ dev.jacobian_dot_qdot(q, qd))
+        T = self.texture(t, x)
+        e = f - J_phi * (T / N)
+        n = grad / gnorm
+        v_t = xdot - (xdot @ n) * n
+        vt_hat = v_t / math.sqrt(float(v_t @ v_t) + o.slip_velocity ** 2)
+        W = J_phi - o.mu * N * (J.T @ vt_hat)
+        Minv = np.linalg.inv(M)
+        d0 = float(J_phi @ Minv @ J_phi)
+        dW = max(float(J_phi @ Minv @ W), 0.2 * d0)
+        lam = ((-o.b * phidot - o.k * phi) / o.m - J_phi_dot_qd - J_phi @ Minv @ e) / dW
+        if lam <= 0.0:
+            return free, 0.0, 0.0, phi, phidot
+        f_r = N * lam
+        qdd = Minv @ (e + W * lam)
+        return qdd, f_r, o.mu * f_r * float(np.linalg.norm(vt_hat)), phi, phidot
+
+    def ode(self, tau: np.ndarray):
+        """The first-order ODE y = (q, qd) for solve_ivp with tau held."""
+
+        def f(t, y):
+            qdd = self.rates(t, y[:3], y[3:], tau)[0]
+            return np.concatenate([y[3:], qdd])
+
+        return f
+
+
+def _surface_tuple(surface, x) -> tuple:
+    """(phi, grad phi, Hessian xx, xy, xz, yy, yz, zz): what control_step reads at x."""
+    g = surface.gradient(x)
+    H = surface.hessian(x)
+    return (float(surface.phi(x)), float(g[0]), float(g[1]), float(g[2]),
+            float(H[0, 0]), float(H[0, 1]), float(H[0, 2]),
+            float(H[1, 1]), float(H[1, 2]), float(H[2, 2]))
+
+
+def simulate_reference(cfg: LabConfig, duration: float | None = None, rtol: float = 1e-10,
+                       atol: float = 1e-12, method: str = "Radau") -> Run:
+    """Run ``cfg`` like :func:`~haptic_model.simulation.simulate`, the plant integrated by
+    ``solve_ivp(method, rtol, atol)`` over each control period (see the module docstring).
+
+    Returns a :class:`~haptic_model.simulation.Run` with the engine's columns; the guided
+    station's columns are NaN. Roughness (mu > 0) and texture are supported as ``contact.py``
+    documents them. Raises ValueError for a guided configuration.
+    """
+    if cfg.guided.enabled:
+        raise ValueError("simulate_reference: guided configurations are not supported "
+                         "(guided.enabled = true); it validates the single remote station")
+    cfg = copy.deepcopy(cfg)
+    if duration is not None:
+        cfg.sim.duration = float(duration)
+    dt = cfg.sim.dt
+    n = int(round(cfg.sim.duration / dt))
+
+    device = Phantom(cfg.device)
+    surface = cfg.surface.build(cfg.resolved_base())
+    kind, sp, grid = surface.pack()
+    plant = ReferencePlant(device, surface, cfg.object)
+    # the controller's packed arrays, built as the engine builds them
+    op = cfg.object.pack()
+    cp = cfg.controller.pack(cfg.tbg)
+    tp, table = cfg.trajectory.pack(cfg.resolved_base())
+    ext = np.zeros(7)
+    dph = device.dp.copy()
+    dph[DP_L1] *= 1.0 + cfg.controller.jacobian_error
+    dph[DP_L2] *= 1.0 + cfg.controller.jacobian_error
+    cs = np.zeros(CS_SIZE)
+    cs[CS_REARM] = 1.0
+
+    q = np.array(initial_state(cfg, surface, device), float)
+    qd = np.zeros(3)
+    f_sensor = 0.0
+    log = np.full((n, len(COLUMNS)), np.nan)
+    col = {c: i for i, c in enumerate(COLUMNS)}
+    wmax = cfg.sim.max_joint_speed
+    diverged = ""
+    rows = 0
+    stats = {"nfev": 0, "intervals": 0}
+    for k in range(n):
+        t = k * dt
+        xd, yd, zd, vxd, vyd, vzd, fd = desired(tp, table, ext, t)
+        if tp[TP_ONS] == 1.0:
+            xd, yd, zd, vxd, vyd, vzd = project_on_surface(kind, sp, grid, xd, yd, zd,
+                                                           vxd, vyd, vzd)
+        # sensors at the control instant
+        x = device.forward_kinematics(q)
+        v = device.jacobian(q) @ qd
+        surf = _surface_tuple(surface, x)
+        phi_xd = float(surface.phi(np.array([xd, yd, zd])))
+        tau1, tau2, tau3, alpha, phase = control_step(
+            cp, op, dph, cs, t, dt, q[0], q[1], q[2], qd[0], qd[1], qd[2],
+            x[0], x[1], x[2], v[0], v[1], v[2], xd, yd, zd, vxd, vyd, vzd, fd,
+            f_sensor, surf, phi_xd)
+        tau = np.array([tau1, tau2, tau3])
+        _, f_r, f_T, _, phidot = plant.rates(t, q, qd, tau)
+        sol = solve_ivp(plant.ode(tau), (t, t + dt), np.concatenate([q, qd]), method=method,
+                        rtol=rtol, atol=atol)
+        stats["nfev"] += sol.nfev
+        stats["intervals"] += 1
+        r = log[k]
+        r[col["t"]] = t
+        r[col["q1"]:col["q3"] + 1] = q
+        r[col["qd1"]:col["qd3"] + 1] = qd
+        r[col["x"]:col["z"] + 1] = x
+        r[col["x_d"]], r[col["y_d"]], r[col["z_d"]] = xd, yd, zd
+        r[col["e_x"]:col["e_z"] + 1] = x - np.array([xd, yd, zd])
+        r[col["f_r"]], r[col["f_d"]], r[col["e_f"]] = f_r, fd, f_r - fd
+        r[col["phi"]], r[col["phidot"]] = surf[0], phidot
+        r[col["phase"]], r[col["alpha"]] = phase, alpha
+        r[col["tau1"]:col["tau3"] + 1] = tau
+        r[col["f_T"]], r[col["mode"]] = f_T, cs[CS_MODE]
+        r[col["xdot"]:col["zdot"] + 1] = v
+        r[col["xdot_d"]], r[col["ydot_d"]], r[col["zdot_d"]] = vxd, vyd, vzd
+        rows = k + 1
+        y = sol.y[:, -1] if sol.y.size else np.full(6, np.nan)
+        if not sol.success or not np.all(np.isfinite(y)):
+            diverged = DIVERGED[1] + (f" ({sol.message})" if not sol.success else "")
+            break
+        q, qd = y[:3].copy(), y[3:].copy()
+        if np.any(np.abs(qd) > wmax):
+            diverged = DIVERGED[2]
+            break
+        # force sensor for the next step: contact force at t + dt with the held torque
+        f_sensor = plant.rates(t + dt, q, qd, tau)[1]
+    data = log[:rows]
+    cols = {name: data[:, i].copy() for i, name in enumerate(COLUMNS)}
+    meta = {"solver": method, "rtol": rtol, "atol": atol, **stats}
+    if diverged:
+        meta["stopped_at"] = float(data[-1, 0])
+    return Run(cols, cfg, diverged, meta)

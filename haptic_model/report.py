@@ -1,0 +1,660 @@
+"""``haptic-lab report``: the paper's simulation figures 3-9 (and two it lacks) from a preset.
+
+    from haptic_model import load_preset
+    from haptic_model.report import write_report
+    paths = write_report(load_preset("paper"), "out/report")
+
+writes into the folder: ``run.csv`` and ``run.toml`` (the run and the resolved preset that
+reproduces it), one PNG per figure of :data:`FIGURES` and ``summary.md`` with the finite-time
+figures (||e(t0)||, ||e(t0 + t_b)|| against the TBG prediction, errors after t_b, peak torque).
+
+Two figures go beyond the paper:
+
+* ``fig10_finite_time.png``: ||e(t)|| from several initial offsets, each with the TBG law
+  ||e(t0)|| ((1 - xi + delta)/(1 + delta))^alpha0 drawn up to t0 + t_b: the error reaches the
+  same fraction (delta/(1 + delta))^alpha0 of its start at t0 + t_b whatever the start.
+* ``fig11_constant_alpha.png``: the same run with the TBG replaced by a constant alpha of equal
+  average gain over [t0, t0 + t_b], i.e. alpha_bar = ln((1 + delta)/delta) alpha0 / t_b. It is
+  emulated with ``tbg.t_b`` = one control period and ``tbg.alpha_after = alpha_bar``, so alpha is
+  alpha_bar from the first step on (a tiny ``alpha0`` would instead give alpha ~ 0 until t_b).
+
+Everything is written into a temporary folder beside the target (same filesystem) and moved in
+at the end; on any error the temporary folder is removed and the target is left as it was.
+Plotting uses matplotlib's Agg renderer through :class:`matplotlib.figure.Figure` (no pyplot, no
+global backend switch), imported only when a report is drawn.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shlex
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .presets import apply_overrides, load_preset
+from .simulation import Run, atomic_write_text, error_norm, simulate
+
+FIGSIZE = (8.0, 4.5)  # [in]
+DPI = 110
+
+#: file name -> one-line caption (the paper's caption for figures 3-9)
+FIGURES = {
+    "fig3_constraint.png": "Geometric constraint phi(q) and its derivative (paper Fig. 3).",
+    "fig4_workspace.png": "Cartesian workspace, real and desired: x-y path and z(t) "
+                          "(paper Fig. 4).",
+    "fig5_joints.png": "Joint trajectories q1, q2, q3 (paper Fig. 5).",
+    "fig6_cartesian.png": "Cartesian trajectories X, Y and Z, real and desired (paper Fig. 6).",
+    "fig7_force.png": "Contact force f_r and desired force f_d (paper Fig. 7).",
+    "fig8_force_error.png": "Contact force error e_f = f_r - f_d (paper Fig. 8).",
+    "fig9_cartesian_error.png": "Cartesian errors e_x, e_y, e_z (paper Fig. 9).",
+    "fig10_finite_time.png": "||e(t)|| from several initial offsets on a log scale, with the "
+                             "TBG law up to t0 + t_b (not in the paper).",
+    "fig11_constant_alpha.png": "TBG against a constant alpha of equal average gain over "
+                                "[t0, t0 + t_b] (not in the paper).",
+}
+
+CSV_NAME = "run.csv"
+SUMMARY_NAME = "summary.md"
+
+#: initial offsets of fig. 10: (magnitude [m], direction in the tangent plane [deg])
+OFFSETS = ((0.005, 0.0), (0.01, 72.0), (0.015, 144.0), (0.02, 216.0), (0.03, 288.0))
+
+PHASE_TEXT = {"a": "a (free motion)", "b": "b (contact band \\|phi\\| <= eps)",
+              "c": "c (penetration phi < -eps)"}
+
+C_REAL, C_DES, C_TB = "#1f77b4", "#d62728", "0.25"
+TB_LS = "-."  # the t0 + t_b marker (dashed lines are desired values / predictions)
+
+
+# ----------------------------------------------------------------------------- data
+
+
+@dataclass
+class _Ctx:
+    """What every figure needs besides the run: the TBG window and labels."""
+
+    run: Run
+    t0: float
+    t_b: float
+    settle: float
+    name: str
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def t_end_tbg(self) -> float:
+        return self.t0 + self.t_b
+
+
+def _idx(t: np.ndarray, when: float) -> int:
+    """Row of the first sample at or after ``when`` (last row if the run is shorter)."""
+    return min(int(np.searchsorted(t, when)), len(t) - 1)
+
+
+def finite_time_figures(run: Run) -> dict:
+    """The report's numbers (those of :meth:`Run.summary` plus the ratio and the window)."""
+    s = dict(run.summary())
+    s["ratio"] = s["e_tb"] / s["e_tb_predicted"] if s["e_tb_predicted"] > 0 else math.nan
+    return s
+
+
+def _tangent_basis(cfg, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors of the surface's tangent plane at x."""
+    surface = cfg.surface.build(cfg.resolved_base())
+    n = np.asarray(surface.gradient(np.asarray(x, float)), float)
+    nn = float(np.linalg.norm(n))
+    n = n / nn if nn > 0 else np.array([0.0, 0.0, 1.0])
+    ref = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = ref - (ref @ n) * n
+    u /= np.linalg.norm(u)
+    return u, np.cross(n, u)
+
+
+def offset_runs(cfg, run: Run, duration: float | None) -> list[dict]:
+    """Runs of fig. 10: the preset from each initial offset of :data:`OFFSETS`."""
+    x_d0 = np.array([run["x_d"][0], run["y_d"][0], run["z_d"][0]])
+    u, v = _tangent_basis(cfg, x_d0)
+    out = []
+    for mag, deg in OFFSETS:
+        a = math.radians(deg)
+        off = mag * (math.cos(a) * u + math.sin(a) * v)
+        off = [round(float(c), 9) for c in off]
+        item = {"magnitude": mag, "direction": deg, "offset": off}
+        try:
+            c = apply_overrides(cfg, [("trajectory.initial_offset", off)])
+            r = simulate(c, duration=duration)
+        except ValueError as exc:  # e.g. a start out of reach: skip that curve, say why
+            item["error"] = str(exc)
+        else:
+            item["run"] = r
+            item["summary"] = finite_time_figures(r)
+        out.append(item)
+    return out
+
+
+def constant_alpha_bar(cfg) -> float:
+    """Average of the TBG gain over [t0, t0 + t_b]: ln((1 + delta)/delta) alpha0 / t_b."""
+    g = cfg.tbg
+    return math.log((1.0 + g.delta) / g.delta) * g.alpha0 / g.t_b
+
+
+def constant_alpha_run(cfg, duration: float | None) -> tuple[Run, float, float]:
+    """The run with alpha = alpha_bar from the start: (run, alpha_bar, the t_b used)."""
+    abar = constant_alpha_bar(cfg)
+    tb_tiny = max(cfg.sim.dt, 1e-3)
+    c = apply_overrides(cfg, [("tbg.t_b", tb_tiny), ("tbg.alpha_after", abar)])
+    return simulate(c, duration=duration), abar, tb_tiny
+
+
+# ----------------------------------------------------------------------------- plotting
+
+
+def _figure(title: str):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=FIGSIZE, dpi=DPI, layout="constrained")
+    fig.suptitle(title, fontsize=11)
+    return fig
+
+
+def _mark_tb(ctx: _Ctx, ax, legend: bool = True, text: bool = True) -> None:
+    """The t0 + t_b instant: a labelled vertical line (and t0 when the TBG starts late)."""
+    tb = ctx.t_end_tbg
+    ax.axvline(tb, color=C_TB, ls=TB_LS, lw=1.0,
+               label=f"$t_0+t_b$ = {tb:.2f} s" if legend else None)
+    if text:
+        ax.annotate("$t_0+t_b$", xy=(tb, 1.0), xycoords=("data", "axes fraction"),
+                    xytext=(3, -3), textcoords="offset points", ha="left", va="top",
+                    fontsize=8, color=C_TB)
+    if ctx.t0 > float(ctx.run.t[0]) + 1e-12:
+        ax.axvline(ctx.t0, color=C_TB, ls=":", lw=1.0,
+                   label=f"$t_0$ = {ctx.t0:.2f} s (TBG start)" if legend else None)
+
+
+def _min_span(ax, span: float) -> None:
+    """Widen the y range to at least ``span`` (a constant signal would show rounding noise)."""
+    lo, hi = ax.get_ylim()
+    if hi - lo < span:
+        mid = 0.5 * (lo + hi)
+        ax.set_ylim(mid - span / 2, mid + span / 2)
+
+
+def _zoom_inset(ctx: _Ctx, ax, t, ys, scale: float, unit: str, colors, bounds) -> None:
+    """An inset magnifying the signals after t0 + t_b + settle (where tracking holds)."""
+    start = ctx.t_end_tbg + ctx.settle
+    m = t >= start
+    if np.count_nonzero(m) < 2:
+        return
+    ins = ax.inset_axes(bounds)
+    for y, c in zip(ys, colors):
+        ins.plot(t[m], y[m] * scale, color=c, lw=0.8)
+    ins.set_title(f"zoom, t >= {start:.1f} s [{unit}]", fontsize=7, pad=2)
+    ins.tick_params(labelsize=7)
+    ins.grid(alpha=0.3)
+
+
+def fig3_constraint(ctx: _Ctx):
+    r, t = ctx.run, ctx.run.t
+    fig = _figure("Geometric constraint $\\varphi(q)$ and its derivative (paper Fig. 3)")
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    ax1.plot(t, r["phi"], color=C_REAL, lw=1.0, label="$\\varphi$ (signed distance)")
+    ax2.plot(t, r["phidot"], color="#2ca02c", lw=1.0, label="$\\dot\\varphi$")
+    # phases other than b (free motion a, penetration c) as shaded spans
+    phase = r["phase"]
+    for code, color, label in ((0, "#ffdd99", "phase a (free)"), (2, "#c6dbef", "phase c")):
+        m = phase == code
+        if np.any(m):
+            for ax in (ax1, ax2):
+                ax.fill_between(t, 0, 1, where=m, transform=ax.get_xaxis_transform(),
+                                color=color, alpha=0.6, lw=0,
+                                label=label if ax is ax1 else None)
+    for ax, lab in ((ax1, "$\\varphi$ [m]"), (ax2, "$\\dot\\varphi$ [m/s]")):
+        _mark_tb(ctx, ax, legend=ax is ax1)
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
+        ax.legend(loc="upper right", fontsize=8)
+    ax2.set_xlabel("t [s]")
+    return fig
+
+
+def fig4_workspace(ctx: _Ctx):
+    r, t = ctx.run, ctx.run.t
+    fig = _figure("Cartesian workspace, real and desired (paper Fig. 4)")
+    ax, axz = fig.subplots(1, 2, width_ratios=[1.25, 1.0])
+    ax.plot(r["x"], r["y"], color=C_REAL, lw=1.4, label="real $X$")
+    ax.plot(r["x_d"], r["y_d"], color=C_DES, ls="--", lw=1.0, label="desired $X_d$")
+    ax.plot(r["x"][0], r["y"][0], "o", color=C_REAL, ms=5, label="start (real)")
+    ax.plot(r["x_d"][0], r["y_d"][0], "s", color=C_DES, ms=5, mfc="none",
+            label="start (desired)")
+    ib = _idx(t, ctx.t_end_tbg)
+    ax.plot(r["x"][ib], r["y"][ib], "*", color="k", ms=9,
+            label=f"$t_0+t_b$ = {ctx.t_end_tbg:.2f} s")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("x-y projection", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+    axz.plot(t, r["z"], color=C_REAL, lw=1.4, label="$z$")
+    axz.plot(t, r["z_d"], color=C_DES, ls="--", lw=1.0, label="$z_d$")
+    _mark_tb(ctx, axz, legend=False)
+    _min_span(axz, 2e-3)
+    axz.ticklabel_format(axis="y", useOffset=False)
+    axz.set_xlabel("t [s]")
+    axz.set_ylabel("z [m]")
+    axz.set_title("height z(t)", fontsize=9)
+    axz.grid(alpha=0.3)
+    axz.legend(fontsize=7, loc="best")
+    return fig
+
+
+def fig5_joints(ctx: _Ctx):
+    r, t = ctx.run, ctx.run.t
+    fig = _figure("Joint trajectories (paper Fig. 5, 'joint control')")
+    ax = fig.subplots()
+    for j, c in zip((1, 2, 3), ("#1f77b4", "#ff7f0e", "#2ca02c")):
+        ax.plot(t, r[f"q{j}"], color=c, lw=1.1, label=f"$q_{j}$")
+    _mark_tb(ctx, ax)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("joint angle [rad]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    return fig
+
+
+def fig6_cartesian(ctx: _Ctx):
+    r, t = ctx.run, ctx.run.t
+    fig = _figure("Cartesian trajectories X, Y and Z, real and desired "
+                  f"(paper Fig. 6, $t_b$ = {ctx.t_b:g} s)")
+    axes = fig.subplots(3, 1, sharex=True)
+    for ax, a in zip(axes, ("x", "y", "z")):
+        ax.plot(t, r[a], color=C_REAL, lw=1.4, label="real")
+        ax.plot(t, r[f"{a}_d"], color=C_DES, ls="--", lw=1.0, label="desired")
+        _mark_tb(ctx, ax, legend=ax is axes[0], text=ax is axes[0])
+        _min_span(ax, 2e-3)
+        ax.ticklabel_format(axis="y", useOffset=False)
+        ax.set_ylabel(f"{a.upper()} [m]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7, loc="upper right", ncol=3)
+    axes[-1].set_xlabel("t [s]")
+    return fig
+
+
+def fig7_force(ctx: _Ctx):
+    r, t = ctx.run, ctx.run.t
+    fig = _figure(f"Contact force, real and desired (paper Fig. 7, $t_b$ = {ctx.t_b:g} s)")
+    ax = fig.subplots()
+    ax.plot(t, r["f_r"], color=C_REAL, lw=1.4, label="real $f_r$")
+    ax.plot(t, r["f_d"], color=C_DES, ls="--", lw=1.0, label="desired $f_d$")
+    _mark_tb(ctx, ax)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("force [N]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    return fig
+
+
+def fig8_force_error(ctx: _Ctx):
+    r, t = ctx.run, ctx.run.t
+    fig = _figure(f"Contact force error $e_f = f_r - f_d$ (paper Fig. 8, $t_b$ = {ctx.t_b:g} s)")
+    ax = fig.subplots()
+    ax.plot(t, r["e_f"], color=C_REAL, lw=1.0, label="$e_f$")
+    _mark_tb(ctx, ax)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("$e_f$ [N]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower left")
+    _zoom_inset(ctx, ax, t, [r["e_f"]], 1e3, "mN", [C_REAL], [0.45, 0.12, 0.52, 0.42])
+    return fig
+
+
+def fig9_cartesian_error(ctx: _Ctx):
+    r, t = ctx.run, ctx.run.t
+    fig = _figure(f"Cartesian error in X, Y and Z (paper Fig. 9, $t_b$ = {ctx.t_b:g} s)")
+    ax = fig.subplots()
+    colors = ("#1f77b4", "#ff7f0e", "#2ca02c")
+    ys = [r["e_x"], r["e_y"], r["e_z"]]
+    for y, c, a in zip(ys, colors, ("x", "y", "z")):
+        ax.plot(t, y * 1e3, color=c, lw=1.0, label=f"$e_{a}$")
+    _mark_tb(ctx, ax)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("error [mm]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower left")
+    _zoom_inset(ctx, ax, t, ys, 1e6, "µm", colors, [0.45, 0.40, 0.52, 0.42])
+    return fig
+
+
+def fig10_finite_time(ctx: _Ctx):
+    items = ctx.extras["offsets"]
+    cfg = ctx.run.config
+    fig = _figure("Finite time: $\\|e\\|$ reaches $\\|e(t_0)\\|(\\delta/(1+\\delta))^{\\alpha_0}$ "
+                  "at $t_0+t_b$ whatever the start")
+    ax = fig.subplots()
+    colors = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2")
+    floor = 1e-9
+    for it, c in zip(items, colors):
+        if "run" not in it:
+            continue
+        r, s = it["run"], it["summary"]
+        e = error_norm(r)
+        ax.plot(r.t, np.maximum(e, floor), color=c, lw=1.0,
+                label=f"{100 * it['magnitude']:.1f} cm at {it['direction']:.0f}°")
+        tt = np.linspace(s["t0"], s["t0"] + s["t_b"], 400)
+        ax.plot(tt, np.maximum(cfg.tbg.solution(tt, s["e_t0"], s["t0"]), floor), color=c,
+                ls=(0, (2, 2)), lw=1.8, alpha=0.8)
+        ax.plot([s["t0"] + s["t_b"]], [s["e_tb_predicted"]], "o", color=c, ms=4, mfc="none")
+    ax.plot([], [], color="k", ls=(0, (2, 2)), lw=1.8,
+            label="TBG law $\\|e(t_0)\\|((1-\\xi+\\delta)/(1+\\delta))^{\\alpha_0}$")
+    ax.plot([], [], "o", color="k", ms=4, mfc="none", label="prediction at $t_0+t_b$")
+    _mark_tb(ctx, ax)
+    ax.set_yscale("log")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("$\\|X - X_d\\|$ [m]")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, loc="upper right", ncol=2)
+    return fig
+
+
+def fig11_constant_alpha(ctx: _Ctx):
+    c = ctx.extras["constant"]
+    r, rc, abar = ctx.run, c["run"], c["alpha_bar"]
+    cfg = r.config
+    fig = _figure(f"TBG against constant $\\alpha$ = {abar:.3g} 1/s, the TBG's average over "
+                  "$[t_0, t_0+t_b]$ (emulated: $t_b$ = dt, $\\alpha_{after}=\\bar\\alpha$)")
+    ax, axa = fig.subplots(1, 2, width_ratios=[1.6, 1.0])
+    floor = 1e-9
+    e, ec = error_norm(r), error_norm(rc)
+    ax.plot(r.t, np.maximum(e, floor), color=C_REAL, lw=1.1, label="TBG $\\alpha(t)$")
+    ax.plot(rc.t, np.maximum(ec, floor), color="#ff7f0e", lw=1.1,
+            label=f"constant $\\alpha$ = {abar:.3g} 1/s")
+    s = ctx.extras["summary"]
+    tt = np.linspace(s["t0"], s["t0"] + s["t_b"], 400)
+    ax.plot(tt, np.maximum(cfg.tbg.solution(tt, s["e_t0"], s["t0"]), floor), color=C_REAL,
+            ls=(0, (2, 2)), lw=1.8, alpha=0.8, label="TBG law")
+    t0c, e0c = c["t0"], c["e_t0"]
+    tc = np.linspace(t0c, float(rc.t[-1]), 400)
+    ax.plot(tc, np.maximum(e0c * np.exp(-abar * (tc - t0c)), floor), color="#ff7f0e", ls=":",
+            lw=0.9, label="$\\|e(t_0)\\| e^{-\\bar\\alpha (t-t_0)}$")
+    _mark_tb(ctx, ax)
+    ax.set_yscale("log")
+    lo = max(floor, 0.3 * min(np.min(e[e > 0]) if np.any(e > 0) else floor,
+                              np.min(ec[ec > 0]) if np.any(ec > 0) else floor))
+    ax.set_ylim(bottom=lo)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("$\\|X - X_d\\|$ [m]")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, loc="upper right")
+    axa.plot(r.t, r["alpha"], color=C_REAL, lw=1.1, label="TBG")
+    axa.plot(rc.t, rc["alpha"], color="#ff7f0e", lw=1.1, label="constant")
+    _mark_tb(ctx, axa, legend=False)
+    axa.set_xlim(float(r.t[0]), min(float(r.t[-1]), ctx.t_end_tbg + max(1.0, ctx.t_b)))
+    axa.set_xlabel("t [s]")
+    axa.set_ylabel("$\\alpha$ [1/s]")
+    axa.set_title("gain $\\alpha(t)$", fontsize=9)
+    axa.grid(alpha=0.3)
+    axa.legend(fontsize=7, loc="upper left")
+    return fig
+
+
+PLOTTERS = {
+    "fig3_constraint.png": fig3_constraint,
+    "fig4_workspace.png": fig4_workspace,
+    "fig5_joints.png": fig5_joints,
+    "fig6_cartesian.png": fig6_cartesian,
+    "fig7_force.png": fig7_force,
+    "fig8_force_error.png": fig8_force_error,
+    "fig9_cartesian_error.png": fig9_cartesian_error,
+    "fig10_finite_time.png": fig10_finite_time,
+    "fig11_constant_alpha.png": fig11_constant_alpha,
+}
+
+
+# ----------------------------------------------------------------------------- summary
+
+
+def _e(v: float, unit: str) -> str:
+    return "n/a" if not math.isfinite(v) else f"{v:.3e} {unit}"
+
+
+def summary_markdown(ctx: _Ctx, command: str) -> str:
+    """summary.md: the finite-time figures of the run, fig. 10's and fig. 11's numbers."""
+    r, s, cfg = ctx.run, ctx.extras["summary"], ctx.run.config
+    g = cfg.tbg
+    settle = s["settle"]
+    lines = [
+        f"# haptic-lab report: preset `{cfg.name}`",
+        "",
+        cfg.description or "",
+        "",
+        "Regenerate with:",
+        "",
+        "```sh",
+        command,
+        "```",
+        "",
+        f"{len(r)} control steps of dt = {cfg.sim.dt:g} s ({float(r.t[-1]) + cfg.sim.dt:.3f} s "
+        f"simulated); TBG t_b = {g.t_b:g} s, alpha0 = {g.alpha0:g}, delta = {g.delta:g}, "
+        f"alpha after t_b = {g.alpha_after:g} 1/s. The run and the preset that reproduces it: "
+        f"`{CSV_NAME}`, `{Path(CSV_NAME).with_suffix('.toml')}`.",
+        "",
+    ]
+    if r.diverged:
+        lines += [f"**The run diverged at t = {float(r.t[-1]):.3f} s: {r.diverged}.**", ""]
+    lines += [
+        "## Finite-time convergence",
+        "",
+        "| quantity | value |",
+        "|---|---|",
+        f"| TBG start t0 | {s['t0']:.3f} s |",
+        f"| t_b | {s['t_b']:.3f} s |",
+        f"| ‖e(t0)‖ | {_e(s['e_t0'], 'm')} |",
+        f"| ‖e(t0 + t_b)‖ | {_e(s['e_tb'], 'm')} |",
+        f"| TBG prediction ‖e(t0)‖ (δ/(1+δ))^α0 | {_e(s['e_tb_predicted'], 'm')} |",
+        f"| ratio ‖e(t0 + t_b)‖ / prediction | {s['ratio']:.3f} |",
+        f"| max ‖e‖ after t0 + t_b + {settle:g} s | {_e(s['max_e_after'], 'm')} |",
+        f"| max \\|e_f\\| after t0 + t_b + {settle:g} s (in contact) | "
+        f"{_e(s['max_ef_after'], 'N')} |",
+        f"| peak \\|τ\\| (any joint) | {s['peak_tau']:.3f} N m |",
+        f"| phases | {', '.join(PHASE_TEXT[p] for p in s['phases'])} |",
+        "",
+        "‖e‖ = ‖X − X_d‖. The errors \"after t_b\" are taken from t0 + t_b + "
+        f"{settle:g} s on (as `haptic-lab run` prints them), the force error only where the "
+        "constrained law is active.",
+        "",
+        "## Figure 10: finite time from several starts",
+        "",
+        "| initial offset | direction | ‖e(t0)‖ | ‖e(t0 + t_b)‖ | prediction | ratio |",
+        "|---|---|---|---|---|---|",
+    ]
+    for it in ctx.extras["offsets"]:
+        head = f"| {100 * it['magnitude']:.1f} cm | {it['direction']:.0f}° "
+        if "run" not in it:
+            lines.append(head + f"| skipped: {it['error']} | | | |")
+            continue
+        o = it["summary"]
+        lines.append(head + f"| {_e(o['e_t0'], 'm')} | {_e(o['e_tb'], 'm')} | "
+                     f"{_e(o['e_tb_predicted'], 'm')} | {o['ratio']:.3f} |")
+    c = ctx.extras["constant"]
+    lines += [
+        "",
+        "Directions are angles in the tangent plane of the surface at X_d(0).",
+        "",
+        "## Figure 11: TBG against a constant gain",
+        "",
+        f"The constant gain is the TBG's average over [t0, t0 + t_b]: ᾱ = ln((1+δ)/δ) α0 / t_b "
+        f"= {c['alpha_bar']:.4g} 1/s. It is emulated by the same preset with "
+        f"`tbg.t_b = {c['t_b_used']:g}` (one control period) and `tbg.alpha_after = ᾱ`, so "
+        "α = ᾱ from the first step on (shrinking α0 instead would keep α ≈ 0 until t_b). With "
+        "equal average gain both laws ideally reach the same ‖e(t0)‖ e^(−ᾱ t_b) at t0 + t_b; "
+        "the TBG gets there with zero gain at t0 (no initial jump in the demanded velocity), "
+        "and only its convergence instant t_b is fixed independently of the gain after it.",
+        "",
+        "| quantity | TBG | constant α |",
+        "|---|---|---|",
+        f"| ‖e(t0 + t_b)‖ | {_e(s['e_tb'], 'm')} | {_e(c['e_tb'], 'm')} |",
+        f"| max ‖e‖ after t0 + t_b + {settle:g} s | {_e(s['max_e_after'], 'm')} | "
+        f"{_e(c['max_e_after'], 'm')} |",
+        f"| peak \\|τ\\| | {s['peak_tau']:.3f} N m | {c['peak_tau']:.3f} N m |",
+        "",
+        "## Figures",
+        "",
+    ]
+    for name, cap in FIGURES.items():
+        lines.append(f"- `{name}`: {cap}")
+    lines.append("")
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------- output folder
+
+
+def _check_out(out: Path) -> list[Path]:
+    """Check that ``out`` can be made; returns its missing parent folders (to create)."""
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {str(out)!r} exists and is not a folder")
+    if out.is_dir():
+        if not os.access(out, os.W_OK | os.X_OK):
+            raise ValueError(f"--out {str(out)!r}: the folder is not writable")
+        clash = [n for n in (*FIGURES, CSV_NAME, "run.toml", SUMMARY_NAME) if (out / n).is_dir()]
+        if clash:
+            raise ValueError(f"--out {str(out)!r}: {clash[0]!r} there is a folder")
+    missing = []
+    p = out.parent
+    while not p.exists():
+        missing.append(p)
+        if p.parent == p:
+            break
+        p = p.parent
+    if not p.is_dir():
+        raise ValueError(f"--out {str(out)!r} cannot be created: {str(p)!r} is not a folder")
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise ValueError(f"--out {str(out)!r} cannot be created: {str(p)!r} is not writable")
+    return list(reversed(missing))
+
+
+def _default_command(out: Path, duration: float | None) -> str:
+    cmd = ["haptic-lab", "report", str(out / "run.toml"), "--out", str(out)]
+    if duration is not None:
+        cmd += ["--duration", f"{duration:g}"]
+    return shlex.join(cmd)
+
+
+def write_report(cfg, out_dir, duration: float | None = None,
+                 command: str | None = None) -> dict[str, Path]:
+    """Run ``cfg`` and write the report into ``out_dir``; returns {file name: path}.
+
+    ``command`` is the command line printed in summary.md (default: one that reloads the
+    ``run.toml`` written here). Raises ValueError for an unusable folder; on any error nothing
+    is left behind.
+    """
+    return _report(cfg, out_dir, duration, command)[0]
+
+
+def _report(cfg, out_dir, duration, command) -> tuple[dict[str, Path], _Ctx]:
+    out = Path(out_dir)
+    out = out.absolute() if not out.is_absolute() else out
+    missing = _check_out(out)
+    created: list[Path] = []
+    tmp: Path | None = None
+    try:
+        for p in missing:
+            p.mkdir()
+            created.append(p)
+        try:
+            tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+        except OSError as exc:
+            raise ValueError(f"--out {str(out)!r} cannot be created: {exc.strerror}") from None
+        names, ctx = _write_all(cfg, tmp, duration,
+                                command or _default_command(Path(out_dir), duration))
+        result = _move_into_place(tmp, out, names)
+        tmp = None
+        return result, ctx
+    except OSError as exc:
+        raise ValueError(f"--out {str(out)!r}: {exc}") from None
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+            for p in reversed(created):
+                try:
+                    p.rmdir()
+                except OSError:
+                    pass
+
+
+def _write_all(cfg, folder: Path, duration: float | None,
+               command: str) -> tuple[list[str], _Ctx]:
+    run = simulate(cfg, duration=duration)
+    s = finite_time_figures(run)
+    ctx = _Ctx(run=run, t0=s["t0"], t_b=s["t_b"], settle=s["settle"], name=cfg.name)
+    ctx.extras["summary"] = s
+    ctx.extras["offsets"] = offset_runs(cfg, run, duration)
+    rc, abar, tb_tiny = constant_alpha_run(cfg, duration)
+    ec = error_norm(rc)
+    sc = rc.summary()
+    after = rc.t >= s["t0"] + s["t_b"] + s["settle"]
+    ctx.extras["constant"] = {
+        "run": rc, "alpha_bar": abar, "t_b_used": tb_tiny, "t0": sc["t0"],
+        "e_t0": sc["e_t0"], "e_tb": float(ec[_idx(rc.t, sc["t0"] + s["t_b"])]),
+        "max_e_after": float(np.max(ec[after])) if np.any(after) else math.nan,
+        "peak_tau": sc["peak_tau"],
+    }
+    run.to_csv(folder / CSV_NAME)
+    names = [CSV_NAME, Path(CSV_NAME).with_suffix(".toml").name]
+    for name, plot in PLOTTERS.items():
+        fig = plot(ctx)
+        fig.savefig(folder / name, dpi=DPI)
+        names.append(name)
+    atomic_write_text(folder / SUMMARY_NAME, summary_markdown(ctx, command))
+    names.append(SUMMARY_NAME)
+    return names, ctx
+
+
+def _move_into_place(tmp: Path, out: Path, names: list[str]) -> dict[str, Path]:
+    umask = os.umask(0)
+    os.umask(umask)
+    for n in names:  # mkstemp made some of them private (0600): give them the usual mode
+        os.chmod(tmp / n, 0o666 & ~umask)
+    if not out.exists():
+        os.chmod(tmp, 0o777 & ~umask)
+        os.rename(tmp, out)
+    else:
+        for n in names:
+            os.replace(tmp / n, out / n)
+        tmp.rmdir()
+    return {n: out / n for n in names}
+
+
+# ----------------------------------------------------------------------------- CLI
+
+
+def main_report(args) -> int:
+    """``haptic-lab report PRESET --out DIR [--duration S] [--set k=v ...]``."""
+    t_start = time.perf_counter()
+    cfg = load_preset(args.preset, overrides=list(args.set or []))
+    cmd = ["haptic-lab", "report", str(args.preset), "--out", str(args.out)]
+    if args.duration is not None:
+        cmd += ["--duration", f"{args.duration:g}"]
+    for a in args.set or []:
+        cmd += ["--set", a]
+    paths, ctx = _report(cfg, args.out, args.duration, shlex.join(cmd))
+    s = ctx.extras["summary"]
+    print(f"wrote {len(paths)} files to {args.out} in {time.perf_counter() - t_start:.2f} s: "
+          + ", ".join(paths))
+    print(f"  ||e(t0)|| = {_e(s['e_t0'], 'm')}, ||e(t0 + t_b)|| = {_e(s['e_tb'], 'm')} "
+          f"(TBG prediction {_e(s['e_tb_predicted'], 'm')}, ratio {s['ratio']:.3f})")
+    print(f"  max ||e|| after t0 + t_b + {s['settle']:g} s = {_e(s['max_e_after'], 'm')}, "
+          f"max |e_f| = {_e(s['max_ef_after'], 'N')}, peak |tau| = {s['peak_tau']:.3f} N m")
+    if ctx.run.diverged:
+        print(f"  DIVERGED at t = {float(ctx.run.t[-1]):.3f} s: {ctx.run.diverged}")
+        return 2
+    return 0
+
+
+__all__ = ["DPI", "FIGSIZE", "FIGURES", "main_report", "summary_markdown", "write_report"]
