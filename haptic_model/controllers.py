@@ -83,14 +83,14 @@ class ControllerParams:
         jacobian_error: relative error of the link lengths in J_hat [-] (0 = exact).
     """
 
-    K_d: tuple[float, float, float] = (0.15, 0.15, 0.15)
+    K_d: tuple[float, float, float] = (0.3, 0.3, 0.3)
     kappa: float = 30.0
-    gamma_p: float = 0.05
+    gamma_p: float = 0.3
     gamma_f: float = 0.5
     beta: float = 0.0
     eta: float = 20.0
     gamma_2: float = 0.02
-    mu: float = 200.0
+    mu: float = 2000.0
     sign: str = "tanh"
     lift_band: float = 1e-3
     rearm_on_contact: bool = True

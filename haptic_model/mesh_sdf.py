@@ -29,6 +29,15 @@ import numpy as np
 
 from .jit import njit
 
+try:  # the one-off grid builder is compiled whenever numba is there (HAPTIC_LAB_NO_JIT only
+    # switches the run-time kernels to plain Python; building in plain Python takes minutes)
+    import numba as _numba
+
+    _build_jit = _numba.njit(cache=True, nogil=True)
+except ImportError:  # pragma: no cover
+    def _build_jit(fn):
+        return fn
+
 SP_MESH = 10
 
 SDF_VERSION = 1  # bump when the sampling changes, to invalidate the on-disk cache
@@ -54,13 +63,17 @@ def _bspline3(t):
 
 
 @njit
-def _cell(u, n):
-    """Clamp the grid coordinate u to [0, n - 1]: (cell index, local t, clamped u)."""
-    uc = min(max(u, 0.0), n - 1.0)
-    i = int(math.floor(uc))
+def _cell(u, n, o, h, x):
+    """Grid coordinate u of x clamped to [0, n - 1]: (cell index, local t in [0, 1], offset
+    of x from the box along this axis: 0 inside, else x minus the nearest box face)."""
+    if u <= 0.0:
+        return 0, 0.0, min(x - o, 0.0)
+    if u >= n - 1.0:
+        return n - 2, 1.0, max(x - (o + (n - 1) * h), 0.0)
+    i = int(math.floor(u))
     if i > n - 2:
         i = n - 2
-    return i, uc - i, uc
+    return i, u - i, 0.0
 
 
 @njit
@@ -69,9 +82,9 @@ def mesh_sdf_eval(sp, grid, x, y, z):
     o0, o1, o2, h = sp[SP_MESH], sp[SP_MESH + 1], sp[SP_MESH + 2], sp[SP_MESH + 3]
     inv = 1.0 / h
     n0, n1, n2 = grid.shape[0] - 2, grid.shape[1] - 2, grid.shape[2] - 2
-    i, tu, uc = _cell((x - o0) * inv, n0)
-    j, tv, vc = _cell((y - o1) * inv, n1)
-    k, tw, wc = _cell((z - o2) * inv, n2)
+    i, tu, rx = _cell((x - o0) * inv, n0, o0, h, x)
+    j, tv, ry = _cell((y - o1) * inv, n1, o1, h, y)
+    k, tw, rz = _cell((z - o2) * inv, n2, o2, h, z)
     wx, dx, ex = _bspline3(tu)
     wy, dy, ey = _bspline3(tv)
     wz, dz, ez = _bspline3(tw)
@@ -121,9 +134,6 @@ def mesh_sdf_eval(sp, grid, x, y, z):
     fyz *= i2
     fzz *= i2
     # outside the box: phi(clamp(p)) + |p - clamp(p)|
-    rx = x - (o0 + uc * h)
-    ry = y - (o1 + vc * h)
-    rz = z - (o2 + wc * h)
     if rx != 0.0 or ry != 0.0 or rz != 0.0:
         d = math.sqrt(rx * rx + ry * ry + rz * rz)
         f += d
@@ -218,20 +228,7 @@ def check_watertight(mesh, name: str | None = None) -> None:
                          "closed, watertight triangle mesh")
 
 
-def _pair_distances(tri: np.ndarray, tid: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    import trimesh
-
-    out = np.empty(len(tid))
-    step = 1 << 19
-    for s in range(0, len(tid), step):
-        t, p = tid[s:s + step], pts[s:s + step]
-        cp = trimesh.triangles.closest_point(tri[t], p)
-        out[s:s + step] = np.linalg.norm(cp - p, axis=1)
-    out[~np.isfinite(out)] = np.inf  # degenerate triangles: their vertices stand in
-    return out
-
-
-@njit
+@_build_jit
 def _tri_dist2(px, py, pz, tri, t):
     """Squared distance from p to triangle t (Ericson, Real-Time Collision Detection 5.1.5)."""
     ax, ay, az = tri[t, 0, 0], tri[t, 0, 1], tri[t, 0, 2]
@@ -278,7 +275,7 @@ def _tri_dist2(px, py, pz, tri, t):
     return qx * qx + qy * qy + qz * qz
 
 
-@njit
+@_build_jit
 def _band_dist2(tri, origin, h, band, d2, near):
     """Every triangle visits the grid points of its bounding box grown by ``band``: d2
     becomes the exact squared distance wherever the surface is within ``band``, ``near``
@@ -305,47 +302,57 @@ def _band_dist2(tri, origin, h, band, d2, near):
                         near[i, j, k] = t
 
 
-def _unsigned_distance(tri, origin, h, shape, band, passes: int = 3) -> np.ndarray:
+@_build_jit
+def _sweep(tri, origin, h, d2, near, di, dj, dk):
+    """One fast-sweeping pass in the direction (di, dj, dk): every grid point tries the
+    closest triangles of its 7 neighbours already visited in this pass."""
+    n0, n1, n2 = d2.shape
+    for ii in range(n0):
+        i = ii if di > 0 else n0 - 1 - ii
+        px = origin[0] + i * h
+        for jj in range(n1):
+            j = jj if dj > 0 else n1 - 1 - jj
+            py = origin[1] + j * h
+            for kk in range(n2):
+                k = kk if dk > 0 else n2 - 1 - kk
+                pz = origin[2] + k * h
+                for m in range(1, 8):
+                    a = i - di * (m & 1)
+                    b = j - dj * ((m >> 1) & 1)
+                    c = k - dk * ((m >> 2) & 1)
+                    if a < 0 or a >= n0 or b < 0 or b >= n1 or c < 0 or c >= n2:
+                        continue
+                    t = near[a, b, c]
+                    if t < 0 or t == near[i, j, k]:
+                        continue
+                    e = _tri_dist2(px, py, pz, tri, t)
+                    if e < d2[i, j, k]:
+                        d2[i, j, k] = e
+                        near[i, j, k] = t
+
+
+def _unsigned_distance(tri, origin, h, shape, band, rounds: int = 2) -> np.ndarray:
     """Distance of every grid point to the triangles.
 
-    Exact within ``band`` of the surface (:func:`_band_dist2`). Farther out, the closest
-    triangle of the nearest grid point of the band (Euclidean distance transform) is the
-    candidate, refined by ``passes`` sweeps over the candidates of the 6 neighbours (closest-
-    triangle propagation): an upper bound on the distance, exact or off by a tiny fraction of h.
+    Exact within ``band`` of the surface (:func:`_band_dist2`); farther out the closest
+    triangles are propagated by ``rounds`` of 8 fast sweeps (:func:`_sweep`, as in Bridson's
+    SDFGen): exact or an upper bound off by a tiny fraction of the grid step.
     """
-    from scipy.ndimage import distance_transform_edt
-
     shape = tuple(int(n) for n in shape)
     d2 = np.full(shape, np.inf)
     near = np.full(shape, -1, dtype=np.int64)
-    _band_dist2(tri, np.asarray(origin, float), float(h), float(band), d2, near)
-    dist = np.sqrt(d2)
-    if np.all(dist <= band):
-        return dist
-    exact = dist <= band
-    if not np.any(exact):  # a mesh far smaller than the grid step: its first vertex
-        near[:] = 0
-    else:  # candidates from the nearest grid point where the distance is known exactly
-        ind = distance_transform_edt(~exact, return_distances=False, return_indices=True)
-        near = near[ind[0], ind[1], ind[2]]
-    far = np.nonzero(~exact.ravel())[0]
-    fidx = np.column_stack(np.unravel_index(far, shape))
-    p = origin + fidx * h
-    near_f, dist_f = near.ravel(), dist.ravel()
-    dist_f[far] = _pair_distances(tri, near_f[far], p)
-    upper = np.array(shape) - 1
-    for _ in range(passes):
-        best, arg = dist_f[far].copy(), near_f[far].copy()
-        for axis in range(3):
-            for step in (-1, 1):
-                nb = fidx.copy()
-                nb[:, axis] = np.clip(nb[:, axis] + step, 0, upper[axis])
-                cand = near_f[np.ravel_multi_index(nb.T, shape)]
-                d = _pair_distances(tri, cand, p)
-                better = d < best
-                best[better], arg[better] = d[better], cand[better]
-        dist_f[far], near_f[far] = best, arg
-    return dist_f.reshape(shape)
+    origin = np.asarray(origin, float)
+    _band_dist2(tri, origin, float(h), float(band), d2, near)
+    if not np.all(d2 <= band * band):
+        if np.all(near < 0):  # no grid point near the surface: seed with one vertex
+            near[0, 0, 0] = 0
+            d2[0, 0, 0] = _tri_dist2(origin[0], origin[1], origin[2], tri, 0)
+        for _ in range(rounds):
+            for di in (1, -1):
+                for dj in (1, -1):
+                    for dk in (1, -1):
+                        _sweep(tri, origin, float(h), d2, near, di, dj, dk)
+    return np.sqrt(d2)
 
 
 def _fix_isolated_signs(sdf: np.ndarray, h: float) -> int:

@@ -35,13 +35,18 @@ below by 0.2 J_phi M^-1 J_phi^T (friction so large that the contact would jam, P
 contact is active only for phi <= epsilon, and it is unilateral: lambda <= 0 means the stylus
 leaves (f_r = 0, free dynamics, no texture).
 
-Discontinuities. Contact on/off (phi crossing epsilon, lambda crossing 0), the unilateral cut
-and the hard stops are evaluated inside the right-hand side, per call. The solver is NOT told
-where they are (no event location): within one control period it steps through a switch with
-its error control shrinking the step around it, which costs accuracy of order of the local
-tolerance times the jump, not the method order. Runs that stay in contact (the ``paper``
-preset) or in free space see no switch at all. The controller's own switches (phase, mode,
-saturation) happen only at control instants, where the integration restarts anyway.
+Discontinuities. Contact on/off (phi crossing epsilon, lambda crossing 0) is a switch of the
+vector field. By default (``locate_switches=True``) each control interval is integrated piecewise:
+the contact mode is fixed inside a piece, solve_ivp's event location finds where phi = epsilon
+or lambda = 0 (the direction of the expected crossing is set, so a root is not found twice) and
+the integration restarts there with the other field; every piece is smooth. With
+``locate_switches=False`` the switch is evaluated inside the right-hand side, as the engine
+does, and the solver steps through it (error control shrinks the step around it; accuracy near
+the switch is then of the order of the tolerance times the jump, not the method order). More
+than 50 switches in one interval (chattering) fall back to the latter for that interval. The
+hard stops at the joint limits and their damper are evaluated in the right-hand side in both
+cases (not located). The controller's own switches (phase, mode, saturation) happen only at
+control instants, where the integration restarts anyway.
 
 Cost: a few seconds to a minute for 1-3 s of simulated time (pure Python right-hand side).
 """
@@ -66,7 +71,10 @@ __all__ = ["ReferencePlant", "simulate_reference"]
 class ReferencePlant:
     """The DAE (1)-(2) with the contact multiplier of eq. (9)/(15), in plain numpy.
 
-    ``rates(t, q, qd, tau)`` returns (qdd, f_r, f_T, phi, phidot).
+    ``rates(t, q, qd, tau)`` returns (qdd, f_r, f_T, phi, phidot) with the contact decided
+    from the state as the engine decides it (phi <= epsilon and lambda > 0); ``mode`` forces
+    it ("free" or "contact", the latter with lambda of either sign) for event-located
+    integration.
     """
 
     def __init__(self, device: Phantom, surface, obj):
@@ -85,20 +93,14 @@ class ReferencePlant:
             return o.texture_amp * (math.sin(2.0 * math.pi * s / o.texture_period) + 1.0)
         return 0.0
 
-    def rates(self, t: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray):
+    def phi(self, q) -> float:
+        """phi(x(q)): the band test of the contact (active for phi <= epsilon)."""
+        return self.surface.phi(self.dev.forward_kinematics(q))
+
+    def _contact(self, t, q, qd, f, M, x, J, xdot, phi, phidot):
+        """(lambda, qdd in contact, f_r, f_T) of eq. (15), lambda of either sign."""
         dev, srf, o = self.dev, self.surface, self.obj
-        x = dev.forward_kinematics(q)
-        J = dev.jacobian(q)
-        M = dev.mass_matrix(q)
-        h = dev.coriolis(q, qd) @ qd + dev.gravity(q) - dev.friction(q, qd)
-        f = tau - h
-        phi = srf.phi(x)
         grad = srf.gradient(x)
-        xdot = J @ qd
-        phidot = float(grad @ xdot)
-        free = np.linalg.solve(M, f)
-        if phi > o.epsilon:
-            return free, 0.0, 0.0, phi, phidot
         H = srf.hessian(x)
         gnorm = float(np.linalg.norm(grad))
         J_phi = grad @ J
@@ -113,21 +115,101 @@ class ReferencePlant:
         Minv = np.linalg.inv(M)
         d0 = float(J_phi @ Minv @ J_phi)
         dW = max(float(J_phi @ Minv @ W), 0.2 * d0)
-        lam = ((-o.b * phidot - o.k * phi) / o.m - J_phi_dot_qd - J_phi @ Minv @ e) / dW
-        if lam <= 0.0:
-            return free, 0.0, 0.0, phi, phidot
+        lam = float(((-o.b * phidot - o.k * phi) / o.m - J_phi_dot_qd - J_phi @ Minv @ e) / dW)
         f_r = N * lam
         qdd = Minv @ (e + W * lam)
-        return qdd, f_r, o.mu * f_r * float(np.linalg.norm(vt_hat)), phi, phidot
+        return lam, qdd, f_r, o.mu * f_r * float(np.linalg.norm(vt_hat))
 
-    def ode(self, tau: np.ndarray):
+    def _common(self, q, qd, tau):
+        dev = self.dev
+        x = dev.forward_kinematics(q)
+        J = dev.jacobian(q)
+        M = dev.mass_matrix(q)
+        # everything but contact: tau - h, h = C qd + G - (friction and stops)
+        f = tau - dev.coriolis(q, qd) @ qd - dev.gravity(q) + dev.friction(q, qd)
+        xdot = J @ qd
+        phi = self.surface.phi(x)
+        phidot = float(self.surface.gradient(x) @ xdot)
+        return x, J, M, f, xdot, phi, phidot
+
+    def multiplier(self, t, q, qd, tau) -> float:
+        """lambda of eq. (15) at this state, whether or not the contact is active."""
+        x, J, M, f, xdot, phi, phidot = self._common(q, qd, tau)
+        return self._contact(t, q, qd, f, M, x, J, xdot, phi, phidot)[0]
+
+    def rates(self, t, q, qd, tau, mode: str | None = None):
+        q, qd, tau = (np.asarray(v, float) for v in (q, qd, tau))
+        x, J, M, f, xdot, phi, phidot = self._common(q, qd, tau)
+        if mode == "free" or (mode is None and phi > self.obj.epsilon):
+            return np.linalg.solve(M, f), 0.0, 0.0, phi, phidot
+        lam, qdd, f_r, f_T = self._contact(t, q, qd, f, M, x, J, xdot, phi, phidot)
+        if mode is None and lam <= 0.0:  # unilateral: the stylus leaves
+            return np.linalg.solve(M, f), 0.0, 0.0, phi, phidot
+        return qdd, f_r, f_T, phi, phidot
+
+    def ode(self, tau: np.ndarray, mode: str | None = None):
         """The first-order ODE y = (q, qd) for solve_ivp with tau held."""
 
         def f(t, y):
-            qdd = self.rates(t, y[:3], y[3:], tau)[0]
-            return np.concatenate([y[3:], qdd])
+            return np.concatenate([y[3:], self.rates(t, y[:3], y[3:], tau, mode)[0]])
 
         return f
+
+    def integrate(self, tau, t0: float, t1: float, y0, method: str, rtol: float, atol: float,
+                  locate: bool = True, max_switches: int = 50):
+        """Integrate over [t0, t1] with tau held; returns (y(t1), ok, message, nfev, switches).
+
+        ``locate``: contact on/off is found by solve_ivp's event location (phi = epsilon,
+        lambda = 0) and the integration restarts there with the other vector field, each piece
+        smooth. Otherwise the switch is evaluated inside the right-hand side and the solver
+        steps through it. After ``max_switches`` switches in one interval (chattering) the rest
+        of the interval falls back to the latter.
+        """
+        y = np.asarray(y0, float)
+        eps = self.obj.epsilon
+        if not locate:
+            sol = solve_ivp(self.ode(tau), (t0, t1), y, method=method, rtol=rtol, atol=atol)
+            return sol.y[:, -1], sol.success, sol.message, sol.nfev, 0
+        in_band = self.phi(y[:3]) <= eps
+        lam_pos = in_band and self.multiplier(t0, y[:3], y[3:], tau) > 0.0
+        t, nfev, switches = t0, 0, 0
+        while True:
+            if switches >= max_switches:
+                sol = solve_ivp(self.ode(tau), (t, t1), y, method=method, rtol=rtol, atol=atol)
+                return sol.y[:, -1], sol.success, sol.message, nfev + sol.nfev, switches
+
+            def band(_t, yy):
+                return eps - self.phi(yy[:3])  # > 0 inside the band
+
+            band.terminal = True
+            band.direction = -1.0 if in_band else 1.0
+            events = [band]
+            if in_band:
+                def lam_event(tt, yy):
+                    return self.multiplier(tt, yy[:3], yy[3:], tau)
+
+                lam_event.terminal = True
+                lam_event.direction = -1.0 if lam_pos else 1.0
+                events.append(lam_event)
+            mode = "contact" if (in_band and lam_pos) else "free"
+            sol = solve_ivp(self.ode(tau, mode), (t, t1), y, method=method, rtol=rtol,
+                            atol=atol, events=events)
+            nfev += sol.nfev
+            if sol.status == -1:
+                return sol.y[:, -1], False, sol.message, nfev, switches
+            if sol.status == 0:
+                return sol.y[:, -1], True, sol.message, nfev, switches
+            hit = [i for i, te in enumerate(sol.t_events) if len(te)]
+            i = min(hit, key=lambda j: sol.t_events[j][0])
+            t, y = float(sol.t_events[i][0]), sol.y_events[i][0].copy()
+            switches += 1
+            if i == 0:
+                in_band = not in_band
+                lam_pos = in_band and self.multiplier(t, y[:3], y[3:], tau) > 0.0
+            else:
+                lam_pos = not lam_pos
+            if t >= t1:
+                return y, True, "event at the end of the interval", nfev, switches
 
 
 def _surface_tuple(surface, x) -> tuple:
@@ -140,13 +222,15 @@ def _surface_tuple(surface, x) -> tuple:
 
 
 def simulate_reference(cfg: LabConfig, duration: float | None = None, rtol: float = 1e-10,
-                       atol: float = 1e-12, method: str = "Radau") -> Run:
+                       atol: float = 1e-12, method: str = "Radau",
+                       locate_switches: bool = True) -> Run:
     """Run ``cfg`` like :func:`~haptic_model.simulation.simulate`, the plant integrated by
     ``solve_ivp(method, rtol, atol)`` over each control period (see the module docstring).
 
     Returns a :class:`~haptic_model.simulation.Run` with the engine's columns; the guided
     station's columns are NaN. Roughness (mu > 0) and texture are supported as ``contact.py``
-    documents them. Raises ValueError for a guided configuration.
+    documents them. ``meta`` holds the solver's total right-hand-side evaluations (``nfev``)
+    and the number of located contact switches. Raises ValueError for a guided configuration.
     """
     if cfg.guided.enabled:
         raise ValueError("simulate_reference: guided configurations are not supported "
@@ -180,7 +264,7 @@ def simulate_reference(cfg: LabConfig, duration: float | None = None, rtol: floa
     wmax = cfg.sim.max_joint_speed
     diverged = ""
     rows = 0
-    stats = {"nfev": 0, "intervals": 0}
+    stats = {"nfev": 0, "switches": 0}
     for k in range(n):
         t = k * dt
         xd, yd, zd, vxd, vyd, vzd, fd = desired(tp, table, ext, t)
@@ -198,10 +282,10 @@ def simulate_reference(cfg: LabConfig, duration: float | None = None, rtol: floa
             f_sensor, surf, phi_xd)
         tau = np.array([tau1, tau2, tau3])
         _, f_r, f_T, _, phidot = plant.rates(t, q, qd, tau)
-        sol = solve_ivp(plant.ode(tau), (t, t + dt), np.concatenate([q, qd]), method=method,
-                        rtol=rtol, atol=atol)
-        stats["nfev"] += sol.nfev
-        stats["intervals"] += 1
+        y, ok, message, nfev, switches = plant.integrate(
+            tau, t, t + dt, np.concatenate([q, qd]), method, rtol, atol, locate_switches)
+        stats["nfev"] += nfev
+        stats["switches"] += switches
         r = log[k]
         r[col["t"]] = t
         r[col["q1"]:col["q3"] + 1] = q
@@ -217,9 +301,8 @@ def simulate_reference(cfg: LabConfig, duration: float | None = None, rtol: floa
         r[col["xdot"]:col["zdot"] + 1] = v
         r[col["xdot_d"]], r[col["ydot_d"]], r[col["zdot_d"]] = vxd, vyd, vzd
         rows = k + 1
-        y = sol.y[:, -1] if sol.y.size else np.full(6, np.nan)
-        if not sol.success or not np.all(np.isfinite(y)):
-            diverged = DIVERGED[1] + (f" ({sol.message})" if not sol.success else "")
+        if not ok or not np.all(np.isfinite(y)):
+            diverged = DIVERGED[1] + ("" if ok else f" (solve_ivp: {message})")
             break
         q, qd = y[:3].copy(), y[3:].copy()
         if np.any(np.abs(qd) > wmax):
@@ -229,7 +312,8 @@ def simulate_reference(cfg: LabConfig, duration: float | None = None, rtol: floa
         f_sensor = plant.rates(t + dt, q, qd, tau)[1]
     data = log[:rows]
     cols = {name: data[:, i].copy() for i, name in enumerate(COLUMNS)}
-    meta = {"solver": method, "rtol": rtol, "atol": atol, **stats}
+    meta = {"solver": method, "rtol": rtol, "atol": atol,
+            "locate_switches": locate_switches, **stats}
     if diverged:
         meta["stopped_at"] = float(data[-1, 0])
     return Run(cols, cfg, diverged, meta)

@@ -309,7 +309,7 @@ def fig8_force_error(ctx: _Ctx):
     ax.set_xlabel("t [s]")
     ax.set_ylabel("$e_f$ [N]")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower left")
+    ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(0.15, 0.35))
     _zoom_inset(ctx, ax, t, [r["e_f"]], 1e3, "mN", [C_REAL], [0.45, 0.12, 0.52, 0.42])
     return fig
 
@@ -326,7 +326,7 @@ def fig9_cartesian_error(ctx: _Ctx):
     ax.set_xlabel("t [s]")
     ax.set_ylabel("error [mm]")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower left")
+    ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(0.15, 0.55))
     _zoom_inset(ctx, ax, t, ys, 1e6, "µm", colors, [0.45, 0.40, 0.52, 0.42])
     return fig
 
@@ -366,8 +366,9 @@ def fig11_constant_alpha(ctx: _Ctx):
     c = ctx.extras["constant"]
     r, rc, abar = ctx.run, c["run"], c["alpha_bar"]
     cfg = r.config
-    fig = _figure(f"TBG against constant $\\alpha$ = {abar:.3g} 1/s, the TBG's average over "
-                  "$[t_0, t_0+t_b]$ (emulated: $t_b$ = dt, $\\alpha_{after}=\\bar\\alpha$)")
+    fig = _figure(f"TBG against a constant $\\alpha = \\bar\\alpha$ = {abar:.3g} 1/s, the TBG's "
+                  "average gain over $[t_0, t_0+t_b]$\n(constant $\\alpha$ emulated with "
+                  "$t_b$ = dt and $\\alpha_{after} = \\bar\\alpha$)")
     ax, axa = fig.subplots(1, 2, width_ratios=[1.6, 1.0])
     floor = 1e-9
     e, ec = error_norm(r), error_norm(rc)
@@ -423,6 +424,10 @@ def _e(v: float, unit: str) -> str:
     return "n/a" if not math.isfinite(v) else f"{v:.3e} {unit}"
 
 
+def _r(v: float) -> str:
+    return "n/a" if not math.isfinite(v) else f"{v:.3f}"
+
+
 def summary_markdown(ctx: _Ctx, command: str) -> str:
     """summary.md: the finite-time figures of the run, fig. 10's and fig. 11's numbers."""
     r, s, cfg = ctx.run, ctx.extras["summary"], ctx.run.config
@@ -457,7 +462,7 @@ def summary_markdown(ctx: _Ctx, command: str) -> str:
         f"| ‖e(t0)‖ | {_e(s['e_t0'], 'm')} |",
         f"| ‖e(t0 + t_b)‖ | {_e(s['e_tb'], 'm')} |",
         f"| TBG prediction ‖e(t0)‖ (δ/(1+δ))^α0 | {_e(s['e_tb_predicted'], 'm')} |",
-        f"| ratio ‖e(t0 + t_b)‖ / prediction | {s['ratio']:.3f} |",
+        f"| ratio ‖e(t0 + t_b)‖ / prediction | {_r(s['ratio'])} |",
         f"| max ‖e‖ after t0 + t_b + {settle:g} s | {_e(s['max_e_after'], 'm')} |",
         f"| max \\|e_f\\| after t0 + t_b + {settle:g} s (in contact) | "
         f"{_e(s['max_ef_after'], 'N')} |",
@@ -480,7 +485,7 @@ def summary_markdown(ctx: _Ctx, command: str) -> str:
             continue
         o = it["summary"]
         lines.append(head + f"| {_e(o['e_t0'], 'm')} | {_e(o['e_tb'], 'm')} | "
-                     f"{_e(o['e_tb_predicted'], 'm')} | {o['ratio']:.3f} |")
+                     f"{_e(o['e_tb_predicted'], 'm')} | {_r(o['ratio'])} |")
     c = ctx.extras["constant"]
     lines += [
         "",
@@ -494,7 +499,10 @@ def summary_markdown(ctx: _Ctx, command: str) -> str:
         "α = ᾱ from the first step on (shrinking α0 instead would keep α ≈ 0 until t_b). With "
         "equal average gain both laws ideally reach the same ‖e(t0)‖ e^(−ᾱ t_b) at t0 + t_b; "
         "the TBG gets there with zero gain at t0 (no initial jump in the demanded velocity), "
-        "and only its convergence instant t_b is fixed independently of the gain after it.",
+        "and only its convergence instant t_b is fixed independently of the gain after it. "
+        f"From t0 + t_b on the TBG run uses alpha_after = {g.alpha_after:g} 1/s and the "
+        f"constant run keeps ᾱ = {c['alpha_bar']:.4g} 1/s: the residual errors after t_b "
+        "below differ by that gain, not by the TBG.",
         "",
         "| quantity | TBG | constant α |",
         "|---|---|---|",
@@ -648,7 +656,7 @@ def main_report(args) -> int:
     print(f"wrote {len(paths)} files to {args.out} in {time.perf_counter() - t_start:.2f} s: "
           + ", ".join(paths))
     print(f"  ||e(t0)|| = {_e(s['e_t0'], 'm')}, ||e(t0 + t_b)|| = {_e(s['e_tb'], 'm')} "
-          f"(TBG prediction {_e(s['e_tb_predicted'], 'm')}, ratio {s['ratio']:.3f})")
+          f"(TBG prediction {_e(s['e_tb_predicted'], 'm')}, ratio {_r(s['ratio'])})")
     print(f"  max ||e|| after t0 + t_b + {s['settle']:g} s = {_e(s['max_e_after'], 'm')}, "
           f"max |e_f| = {_e(s['max_ef_after'], 'N')}, peak |tau| = {s['peak_tau']:.3f} N m")
     if ctx.run.diverged:

@@ -15,6 +15,7 @@ a :class:`Run`.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import os
 import tempfile
@@ -75,9 +76,16 @@ def device_rates(dp, op, kind, sp, grid, t, q1, q2, q3, w1, w2, w3, t1, t2, t3):
 
 @njit
 def rk4_hold(dp, op, kind, sp, grid, t, h, nsub, q1, q2, q3, w1, w2, w3, t1, t2, t3):
-    """Integrate one station over ``nsub`` RK4 steps of size h with tau held (zero-order hold)."""
-    for _ in range(nsub):
+    """Integrate one station over ``nsub`` RK4 steps of size h with tau held (zero-order hold).
+
+    Returns the new (q, qd) and (f_r, f_T, phidot) at the start of the interval (the first
+    RK4 stage), which is what the log reports for that instant.
+    """
+    fr0, ft0, pd0 = 0.0, 0.0, 0.0
+    for j in range(nsub):
         a = device_rates(dp, op, kind, sp, grid, t, q1, q2, q3, w1, w2, w3, t1, t2, t3)
+        if j == 0:
+            fr0, ft0, pd0 = a[3], a[4], a[6]
         hh = 0.5 * h
         b = device_rates(dp, op, kind, sp, grid, t + hh,
                          q1 + hh * w1, q2 + hh * w2, q3 + hh * w3,
@@ -99,7 +107,7 @@ def rk4_hold(dp, op, kind, sp, grid, t, h, nsub, q1, q2, q3, w1, w2, w3, t1, t2,
         w2 += s6 * (a[1] + 2.0 * b[1] + 2.0 * c[1] + d[1])
         w3 += s6 * (a[2] + 2.0 * b[2] + 2.0 * c[2] + d[2])
         t += h
-    return q1, q2, q3, w1, w2, w3
+    return q1, q2, q3, w1, w2, w3, fr0, ft0, pd0
 
 
 @njit
@@ -165,17 +173,15 @@ def run_loop(n, dt, nsub, dp, dph, kind, sp, grid, op, cp, tp, table, ext,
             v1, v2, v3 = st[ST_WL], st[ST_WL + 1], st[ST_WL + 2]
             ht1, ht2, ht3 = hand_torque(dpl, opl, hp, kindl, spl, gridl, tp, table, ext, t,
                                         l1, l2, l3, v1, v2, v3)
-            ra = device_rates(dpl, opl, kindl, spl, gridl, t, l1, l2, l3, v1, v2, v3,
-                              ht1, ht2, ht3)
+            nl = rk4_hold(dpl, opl, kindl, spl, gridl, t, h, nsub, l1, l2, l3, v1, v2, v3,
+                          ht1, ht2, ht3)
             xl, yl, zl = fk(dpl, l1, l2, l3)
             Jl = jacobian9(dpl, l1, l2, l3)
             log[row, 34], log[row, 35], log[row, 36] = xl, yl, zl
             log[row, 37] = Jl[0] * v1 + Jl[1] * v2 + Jl[2] * v3
             log[row, 38] = Jl[3] * v1 + Jl[4] * v2 + Jl[5] * v3
             log[row, 39] = Jl[6] * v1 + Jl[7] * v2 + Jl[8] * v3
-            log[row, 40] = ra[3]
-            nl = rk4_hold(dpl, opl, kindl, spl, gridl, t, h, nsub, l1, l2, l3, v1, v2, v3,
-                          ht1, ht2, ht3)
+            log[row, 40] = nl[6]
             for j in range(3):
                 st[ST_QL + j] = nl[j]
                 st[ST_WL + j] = nl[3 + j]
@@ -205,8 +211,7 @@ def run_loop(n, dt, nsub, dp, dph, kind, sp, grid, op, cp, tp, table, ext,
         tau1, tau2, tau3, alpha, phase = control_step(
             cp, op, dph, cs, t, dt, q1, q2, q3, w1, w2, w3, x, y, z, vx, vy, vz,
             xd, yd, zd, vxd, vyd, vzd, fd, st[ST_FS], surf, phi_xd)
-        # contact force at t with the new torque (what the log reports as f_r(t))
-        ra = device_rates(dp, op, kind, sp, grid, t, q1, q2, q3, w1, w2, w3, tau1, tau2, tau3)
+        # integrate; nq[6:9] is the contact at t with the new torque (the log's f_r(t))
         nq = rk4_hold(dp, op, kind, sp, grid, t, h, nsub, q1, q2, q3, w1, w2, w3,
                       tau1, tau2, tau3)
         # force sensor for the next step: contact force just before the next torque update
@@ -220,11 +225,11 @@ def run_loop(n, dt, nsub, dp, dph, kind, sp, grid, op, cp, tp, table, ext,
         log[row, 7], log[row, 8], log[row, 9] = x, y, z
         log[row, 10], log[row, 11], log[row, 12] = xd, yd, zd
         log[row, 13], log[row, 14], log[row, 15] = x - xd, y - yd, z - zd
-        log[row, 16], log[row, 17], log[row, 18] = ra[3], fd, ra[3] - fd
-        log[row, 19], log[row, 20] = surf[0], ra[6]
+        log[row, 16], log[row, 17], log[row, 18] = nq[6], fd, nq[6] - fd
+        log[row, 19], log[row, 20] = surf[0], nq[8]
         log[row, 21], log[row, 22] = phase, alpha
         log[row, 23], log[row, 24], log[row, 25] = tau1, tau2, tau3
-        log[row, 26], log[row, 27] = ra[4], cs[CS_MODE]
+        log[row, 26], log[row, 27] = nq[7], cs[CS_MODE]
         log[row, 28], log[row, 29], log[row, 30] = vx, vy, vz
         log[row, 31], log[row, 32], log[row, 33] = vxd, vyd, vzd
         if not guided:
@@ -518,16 +523,30 @@ class Engine:
         """Logged rows in time order (the whole ring, or the ``last`` n), as a copy."""
         k, cap = self.k, self.capacity
         n = min(k, cap) if last is None else min(k, cap, last)
-        idx = np.arange(k - n, k) % cap
-        return self.log[idx]
+        lo, hi = (k - n) % cap, k % cap
+        if lo < hi or n == 0:
+            return self.log[lo:lo + n].copy()
+        return np.concatenate([self.log[lo:], self.log[:hi]])
 
     def run(self, last: int | None = None) -> Run:
         """The logged span as a :class:`Run` (what Download CSV exports)."""
         data = self.rows(last)
-        cols = {name: data[:, i].copy() for i, name in enumerate(COLUMNS)}
+        by_col = np.ascontiguousarray(data.T)
+        cols = {name: by_col[i] for i, name in enumerate(COLUMNS)}
         meta = {"span": (float(data[0, 0]), float(data[-1, 0])) if len(data) else (0.0, 0.0),
                 "rows_dropped": max(0, self.k - self.capacity)}
-        return Run(cols, copy.deepcopy(self.cfg), self.diverged, meta)
+        # the engine never mutates its cfg (configure replaces it), so the Run may share it
+        return Run(cols, self.cfg, self.diverged, meta)
+
+
+@njit
+def sample_path(tp, table, ext, ts):
+    """X_d at each time of ts, shape (len(ts), 3)."""
+    out = np.empty((ts.shape[0], 3))
+    for i in range(ts.shape[0]):
+        x, y, z, _, _, _, _ = desired(tp, table, ext, ts[i])
+        out[i, 0], out[i, 1], out[i, 2] = x, y, z
+    return out
 
 
 def validate_workspace(cfg: LabConfig, samples: int = 400) -> None:
@@ -539,12 +558,13 @@ def validate_workspace(cfg: LabConfig, samples: int = 400) -> None:
     dev = cfg.device
     reach = dev.l1 + dev.l2
     tp, table = tr.pack(cfg.resolved_base())
-    ext = external_home(cfg)
-    for t in np.linspace(0.0, cfg.sim.duration, samples):
-        x = np.array(desired(tp, table, ext, float(t))[:3])
-        d = float(np.linalg.norm(x))
-        if not (abs(dev.l1 - dev.l2) + 1e-3 < d < reach - 1e-3):
-            raise ValueError(
+    ts = np.linspace(0.0, cfg.sim.duration, samples)
+    path = sample_path(tp, table, external_home(cfg), ts)
+    dist = np.linalg.norm(path, axis=1)
+    bad = np.flatnonzero((dist <= abs(dev.l1 - dev.l2) + 1e-3) | (dist >= reach - 1e-3))
+    if len(bad):
+        t, x, d = float(ts[bad[0]]), path[bad[0]], float(dist[bad[0]])
+        raise ValueError(
                 f"trajectory leaves the workspace: at t = {t:.3f} s the desired point "
                 f"{np.round(x, 4).tolist()} m is {d:.4f} m from the shoulder, beyond the reach "
                 f"{reach:.4f} m (l1 + l2) of the PHANToM (world frame: origin at the shoulder)")
@@ -552,9 +572,8 @@ def validate_workspace(cfg: LabConfig, samples: int = 400) -> None:
 
 def simulate(cfg: LabConfig, duration: float | None = None) -> Run:
     """Run ``cfg`` headless for ``duration`` seconds (default ``cfg.sim.duration``)."""
-    cfg = copy.deepcopy(cfg)
     if duration is not None:
-        cfg.sim.duration = float(duration)
+        cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, duration=float(duration)))
     n = int(round(cfg.sim.duration / cfg.sim.dt))
     eng = Engine(cfg, capacity=n)
     done = eng.step(n)

@@ -6,18 +6,26 @@ grad phi points out of the object. All coordinates in the world frame of
 
 Each surface packs into ``(kind, sp, grid)`` for the compiled kernel :func:`surface_eval`:
 ``kind`` an int, ``sp`` a float vector of parameters (layout ``SP_*``), ``grid`` a 3-D float
-array (the sampled signed distance of a mesh; a 1x1x1 dummy for analytic surfaces).
+array (for a mesh the tricubic B-spline coefficients of its sampled signed distance, see
+:mod:`haptic_model.mesh_sdf`; a 1x1x1 dummy for analytic surfaces).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from .jit import njit
-from .mesh_sdf import mesh_sdf_eval
+from .mesh_sdf import (
+    build_sdf_grid,
+    check_watertight,
+    mesh_sdf_eval,
+    pack_mesh_sdf,
+    spline_coefficients,
+)
 
 KIND_PLANE, KIND_SPHERE, KIND_WAVY, KIND_MESH = 0, 1, 2, 3
 KINDS = {"plane": KIND_PLANE, "sphere": KIND_SPHERE, "wavy": KIND_WAVY, "mesh": KIND_MESH}
@@ -29,7 +37,7 @@ SP_R = 6  # sphere radius
 SP_A = 7  # wavy amplitude
 SP_LX = 8  # wavy wavelength along x
 SP_LY = 9  # wavy wavelength along y (0 = no variation along y)
-SP_MESH = 10  # 10..: mesh SDF grid description (origin 3, spacing 1, shape 3)
+SP_MESH = 10  # 10..16: mesh SDF grid (origin 3, spacing 1, sample shape 3)
 SP_SIZE = 20
 
 _DUMMY_GRID = np.zeros((1, 1, 1))
@@ -259,3 +267,157 @@ def _grid_faces(nu: int, nv: int) -> np.ndarray:
     a, b = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel()
     c, d = idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
     return np.concatenate([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
+
+
+# ----------------------------------------------------------------------------- mesh
+
+MESH_PRIMITIVES = ("box", "icosphere", "capsule", "cylinder", "torus")
+MESH_RESOLUTION_RANGE = (8, 160)
+
+
+def _primitive_mesh(name: str):
+    """A trimesh.creation solid in mesh units, centred at 0 and spanning [-1, 1] along its
+    longest axis (so ``scale`` is its half-size in metres)."""
+    import trimesh
+
+    c = trimesh.creation
+    if name == "box":
+        return c.box(extents=(2.0, 2.0, 2.0))
+    if name == "icosphere":
+        return c.icosphere(subdivisions=4, radius=1.0)
+    if name == "capsule":  # along z: radius 0.5, total length 2
+        return c.capsule(height=1.0, radius=0.5, count=[32, 16])
+    if name == "cylinder":  # along z: radius 1, height 2
+        return c.cylinder(radius=1.0, height=2.0, sections=64)
+    return c.torus(major_radius=0.7, minor_radius=0.3, major_sections=64, minor_sections=32)
+
+
+def _resolve_mesh_path(path: str) -> Path:
+    """``path`` as given, else relative to the bundled ``assets/`` and ``assets/meshes/``."""
+    p = Path(path).expanduser()
+    if p.is_file():
+        return p.resolve()
+    tried = [str(p)]
+    if not p.is_absolute():
+        try:
+            from .resources import assets_dir
+
+            base = assets_dir()
+        except FileNotFoundError:
+            base = None
+        if base is not None:
+            for cand in (base / p, base / "meshes" / p):
+                if cand.is_file():
+                    return cand.resolve()
+                tried.append(str(cand))
+    raise ValueError(f"path = {path!r} is not allowed: no such mesh file (looked for "
+                     f"{', '.join(tried)})")
+
+
+@dataclass
+class MeshSurface(Surface):
+    """A closed triangle mesh: phi is its signed distance, sampled once on a grid and
+    interpolated by a C2 tricubic B-spline (:mod:`haptic_model.mesh_sdf`).
+
+    World coordinates of a mesh vertex v: ``center + scale * v``.
+
+    Attributes:
+        path: a watertight mesh file loadable by ``trimesh.load`` (STL, OBJ, PLY, ...), as
+            given or relative to the bundled ``assets/`` or ``assets/meshes/``; None (or "")
+            uses ``primitive``.
+        primitive: when no path: one of MESH_PRIMITIVES, built in mesh units spanning
+            [-1, 1] along the longest axis ("icosphere" radius 1, "box" side 2, "capsule"
+            radius 0.5 length 2 along z, "cylinder" radius 1 height 2 along z, "torus" radii
+            0.7 / 0.3 about z).
+        center: translation [m].
+        scale: [m per mesh unit] (> 0).
+        resolution: signed-distance grid points along the longest (padded) side [-], an
+            integer in MESH_RESOLUTION_RANGE; the grid step is about 1.2 x size / resolution.
+    """
+
+    path: str | None = None
+    primitive: str = "icosphere"
+    center: tuple[float, float, float] = (0.16, 0.0, -0.16)
+    scale: float = 0.06
+    resolution: int = 48
+    _unit: object = field(default=None, init=False, repr=False, compare=False)
+    _packed: object = field(default=None, init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        if self.path is not None and not isinstance(self.path, (str, Path)):
+            raise ValueError(f"path = {self.path!r} is not allowed: a file name or None")
+        if self.path is not None and str(self.path) == "":
+            self.path = None
+        if self.path is not None:
+            self.path = str(self.path)
+        elif self.primitive not in MESH_PRIMITIVES:
+            raise ValueError(f"primitive = {self.primitive!r} is not allowed: choose one of "
+                             f"{list(MESH_PRIMITIVES)} (or give a mesh file as path)")
+        c = np.asarray(self.center, float)
+        if c.shape != (3,):
+            raise ValueError(f"center = {self.center!r} is not allowed: it must be 3 numbers [m]")
+        _finite("center", c)
+        self.center = tuple(float(v) for v in c)
+        if not (isinstance(self.scale, (int, float, np.floating)) and self.scale > 0
+                and math.isfinite(self.scale)):
+            raise ValueError(
+                f"scale = {self.scale!r} is not allowed: it must be > 0 m per mesh unit")
+        self.scale = float(self.scale)
+        lo, hi = MESH_RESOLUTION_RANGE
+        if isinstance(self.resolution, bool) or not isinstance(
+                self.resolution, (int, np.integer)) or not lo <= self.resolution <= hi:
+            raise ValueError(f"resolution = {self.resolution!r} is not allowed: an integer "
+                             f"in [{lo}, {hi}] (grid points along the longest side)")
+        self.resolution = int(self.resolution)
+        self._unit_mesh()  # load and check now: a bad file fails at construction
+
+    def _source(self) -> tuple:
+        return (self.path, None if self.path is not None else self.primitive)
+
+    def _unit_mesh(self):
+        """The mesh in mesh units (cached per path / primitive)."""
+        src = self._source()
+        if self._unit is not None and self._unit[0] == src:
+            return self._unit[1]
+        if self.path is not None:
+            import trimesh
+
+            file = _resolve_mesh_path(self.path)
+            try:
+                m = trimesh.load(str(file), force="mesh")
+            except Exception as e:  # trimesh raises many kinds on unreadable files
+                raise ValueError(f"path = {self.path!r} is not allowed: trimesh cannot load "
+                                 f"it as a triangle mesh ({type(e).__name__}: {e})") from e
+            try:
+                check_watertight(m, name=file.name)
+            except ValueError as e:
+                raise ValueError(f"path = {self.path!r} is not allowed: {e}") from None
+        else:
+            m = _primitive_mesh(self.primitive)
+        self._unit = (src, m)
+        return m
+
+    def pack(self):
+        key = (self._source(), self.center, self.scale, self.resolution)
+        if self._packed is None or self._packed[0] != key:
+            origin, h, samples = build_sdf_grid(self._unit_mesh(), resolution=self.resolution)
+            # the signed distance scales with the mesh and moves with it
+            grid = spline_coefficients(samples * self.scale)
+            sp = np.zeros(SP_SIZE)
+            pack_mesh_sdf(sp, np.asarray(self.center) + self.scale * origin,
+                          self.scale * h, grid)
+            self._packed = (key, sp, grid)
+        _, sp, grid = self._packed
+        return KIND_MESH, sp.copy(), grid
+
+    @property
+    def spacing(self) -> float:
+        """Grid step of the sampled signed distance [m]."""
+        return float(self.pack()[1][SP_MESH + 3])
+
+    def mesh(self):
+        m = self._unit_mesh().copy()
+        m.apply_scale(self.scale)
+        m.apply_translation(self.center)
+        return m
+

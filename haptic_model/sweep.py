@@ -269,7 +269,10 @@ def combinations(grid: dict[str, list]) -> list[dict]:
 def _progress(total: int, enabled: bool):
     from tqdm import tqdm
 
-    return tqdm(total=total, file=sys.stderr, disable=not enabled, desc="sweep", unit="run",
+    class Bar(tqdm):
+        monitor_interval = 0  # no monitor thread: a later sweep may still fork safely
+
+    return Bar(total=total, file=sys.stderr, disable=not enabled, desc="sweep", unit="run",
                 dynamic_ncols=True, leave=False)
 
 
@@ -294,18 +297,27 @@ def _run_pool(tasks: list[tuple], workers: int | None, progress: bool) -> list[d
                 results[i] = _task(t)
                 bar.update(1)
         return results  # type: ignore[return-value]
-    # the pool (and its workers) first, then the progress bar and its monitor thread
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context()) as ex:
-        futs = {ex.submit(_task, t): i for i, t in enumerate(tasks)}
-        try:
-            with _progress(n, progress) as bar:
+    ctx = _mp_context()
+    start = 0
+    with _progress(n, progress) as bar:
+        if ctx.get_start_method() == "fork":
+            # the first point in this process loads (or compiles) the kernels once; the forked
+            # workers inherit them instead of each loading them again
+            results[0] = _task(tasks[0])
+            bar.update(1)
+            start = 1
+        if start == n:
+            return results  # type: ignore[return-value]
+        with cf.ProcessPoolExecutor(max_workers=min(workers, n - start), mp_context=ctx) as ex:
+            futs = {ex.submit(_task, tasks[i]): i for i in range(start, n)}
+            try:
                 for fut in cf.as_completed(futs):
                     results[futs[fut]] = fut.result()
                     bar.update(1)
-        except BaseException:
-            for f in futs:
-                f.cancel()
-            raise
+            except BaseException:
+                for f in futs:
+                    f.cancel()
+                raise
     return results  # type: ignore[return-value]
 
 

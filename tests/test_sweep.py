@@ -187,6 +187,16 @@ def test_dask_local_cluster_gives_identical_rows(pool_rows):
     assert rows_to_csv(rows) == rows_to_csv(pool_rows)
 
 
+def test_spawned_pool_equals_forked_pool(pool_rows, monkeypatch):
+    import multiprocessing
+
+    from haptic_model import sweep as sweep_mod
+
+    monkeypatch.setattr(sweep_mod, "_mp_context", lambda: multiprocessing.get_context("spawn"))
+    rows = sweep("paper", GRID, duration=DURATION, workers=2, progress=False)
+    assert all(same(a, b) for a, b in zip(rows, pool_rows))
+
+
 def test_in_process_equals_process_pool(pool_rows):
     rows = sweep("paper", GRID, duration=DURATION, workers=1, progress=False)
     assert all(same(a, b) for a, b in zip(rows, pool_rows))
@@ -200,7 +210,7 @@ def test_cli_writes_the_csv(tmp_path, capsys):
 
     out = tmp_path / "sweep.csv"
     rc = main(["sweep", "paper", "--grid", "t_b=0.5:1:0.5", "--grid", "alpha0=1.01",
-               "--duration", "1.5", "--csv", str(out), "--workers", "2"])
+               "--duration", "1.5", "--csv", str(out), "--workers", "1"])
     assert rc == 0
     text = capsys.readouterr().out
     assert "2 runs" in text and str(out) in text

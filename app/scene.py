@@ -1,0 +1,275 @@
+"""The lab's 3-D view: the PHANToM, the constraint surface, forces, desired path and trail.
+
+This module only draws. :class:`LabScene` owns the viser scene nodes (server-global, so every
+tab sees the same lab) and is fed copies of the simulation's latest row and log window by the
+lab's drawing loop (``app.server.Lab``); it never touches the engine.
+
+World frame of :mod:`haptic_model.device` (origin at the shoulder, z up, metres), which is also
+viser's frame (``+z`` up).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from haptic_model.config import LabConfig
+from haptic_model.device import URDF_JOINTS, Phantom
+from haptic_model.resources import urdf_path
+
+# colours (RGB 0-255)
+C_SURFACE = (150, 190, 225)
+C_SURFACE_PRESSED = (235, 150, 120)
+C_FR = (220, 40, 40)  # contact force f_r
+C_FD = (40, 170, 60)  # desired force f_d
+C_FT = (240, 160, 20)  # friction f_T
+C_TRAIL = (30, 90, 220)
+C_PATH = (60, 160, 80)
+C_XD = (40, 170, 60)
+C_LOCAL = (160, 60, 200)
+
+DEFORM_SIGMA = 0.012  # falloff radius of the displayed dent [m]
+
+
+@dataclass
+class DisplayOptions:
+    """What the drawing loop shows (set from the GUI's Display folder)."""
+
+    show_fr: bool = True
+    show_fd: bool = True
+    show_fT: bool = True
+    show_trail: bool = True
+    show_path: bool = True
+    force_scale: float = 100.0  # [N per metre of arrow]
+    trail_seconds: float = 3.0  # [s]
+    deform_gain: float = 1.0  # exaggeration of the displayed dent [-]
+
+
+def surface_display_mesh(surface):
+    """A trimesh of ``surface`` fine enough to show a dent (plane/wavy get more divisions)."""
+    try:
+        return surface.mesh(divisions=60)
+    except TypeError:
+        return surface.mesh()
+
+
+def dent(vertices: np.ndarray, normals: np.ndarray, contact: np.ndarray, depth: float,
+         sigma: float = DEFORM_SIGMA) -> np.ndarray:
+    """Vertices pushed along -normal by ``depth`` at ``contact`` with a Gaussian falloff.
+
+    Args:
+        vertices: (V, 3) undeformed vertices [m].
+        normals: (V, 3) unit outward normals.
+        contact: (3,) the point of the surface under the tip [m].
+        depth: penetration depth -phi (> 0 dents) [m].
+        sigma: falloff radius [m].
+    """
+    if depth <= 0.0:
+        return vertices
+    d2 = np.sum((vertices - contact) ** 2, axis=1)
+    w = np.exp(-0.5 * d2 / (sigma * sigma))
+    return vertices - (depth * w)[:, None] * normals
+
+
+def desired_path(cfg: LabConfig, samples: int = 600) -> np.ndarray | None:
+    """The planned X_d(t) over the run's duration (None when it is only known live).
+
+    For ``external`` references and the guided configuration the reference comes from the
+    local station at run time: the logged x_d is drawn instead.
+    """
+    from haptic_model.simulation import project_on_surface
+    from haptic_model.trajectories import desired
+
+    tr = cfg.trajectory
+    if tr.kind == "external" or cfg.guided.enabled:
+        return None
+    tp, table = tr.pack(cfg.resolved_base())
+    ext = np.zeros(7)
+    surf = cfg.surface.build(cfg.resolved_base())
+    kind, sp, grid = surf.pack()
+    dur = cfg.sim.duration
+    if tr.kind == "paper" and tr.omega > 0:
+        dur = min(dur, 2 * math.pi / tr.omega)  # one lap of the circle is enough
+    pts = []
+    for t in np.linspace(0.0, dur, samples):
+        x = desired(tp, table, ext, float(t))[:3]
+        if tr.on_surface:
+            x = project_on_surface(kind, sp, grid, *x, 0.0, 0.0, 0.0)[:3]
+        pts.append(x)
+    return np.asarray(pts, float)
+
+
+def polyline_segments(points: np.ndarray, max_points: int = 400) -> np.ndarray:
+    """(N, 3) points -> (N-1, 2, 3) segments, decimated to about ``max_points`` points."""
+    pts = np.asarray(points, float)
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if len(pts) > max_points:
+        pts = pts[:: int(math.ceil(len(pts) / max_points))]
+    if len(pts) < 2:
+        return np.zeros((1, 2, 3), np.float32)
+    return np.stack([pts[:-1], pts[1:]], axis=1).astype(np.float32)
+
+
+def arrow_from(origin: np.ndarray, vec: np.ndarray) -> np.ndarray:
+    return np.array([[origin, origin + vec]], np.float32)
+
+
+class LabScene:
+    """Scene nodes of the lab, created once; :meth:`update` moves them."""
+
+    def __init__(self, server, cfg: LabConfig):
+        from viser.extras import ViserUrdf
+
+        self.server = server
+        self.scene = server.scene
+        self.options = DisplayOptions()
+        self.frames = 0  # number of update() calls (the drawing loop's frame count)
+        server.initial_camera.position = (0.50, -0.42, 0.16)
+        server.initial_camera.look_at = (0.12, 0.0, -0.09)
+        self.scene.add_grid("/floor", width=0.6, height=0.6, cell_size=0.02,
+                            section_size=0.1, position=(0.1, 0.0, -0.207))
+        self.scene.add_frame("/phantom", show_axes=False)
+        self.urdf = ViserUrdf(server, urdf_or_path=urdf_path(), root_node_name="/phantom")
+        self.device = Phantom(cfg.device)
+        # forces, markers, lines
+        kw = dict(shaft_radius=0.0012, head_radius=0.0035, head_length=0.008)
+        self.arrow_fr = self.scene.add_arrows("/forces/f_r", np.zeros((1, 2, 3)), C_FR, **kw)
+        self.arrow_fd = self.scene.add_arrows("/forces/f_d", np.zeros((1, 2, 3)), C_FD,
+                                              shaft_radius=0.0007, head_radius=0.0025,
+                                              head_length=0.006)
+        self.arrow_fT = self.scene.add_arrows("/forces/f_T", np.zeros((1, 2, 3)), C_FT, **kw)
+        self.xd_marker = self.scene.add_icosphere("/markers/x_d", radius=0.0025, color=C_XD,
+                                                  subdivisions=2)
+        self.local_marker = self.scene.add_icosphere("/markers/x_local", radius=0.003,
+                                                     color=C_LOCAL, subdivisions=2,
+                                                     visible=False)
+        self.trail = self.scene.add_line_segments(
+            "/lines/trail", np.zeros((1, 2, 3)), C_TRAIL, thickness=2.5,
+            thickness_units="screen")
+        self.path = self.scene.add_line_segments(
+            "/lines/desired_path", np.zeros((1, 2, 3)), C_PATH, thickness=1.5,
+            thickness_units="screen")
+        self._path_static = False
+        self.surface_handle = None
+        self.set_config(cfg)
+        self.pose(self._q_home(cfg))
+
+    # ------------------------------------------------------------------ config
+    def _q_home(self, cfg: LabConfig) -> np.ndarray:
+        try:
+            from haptic_model.simulation import initial_state
+
+            return initial_state(cfg, cfg.surface.build(cfg.resolved_base()), self.device)
+        except Exception:
+            return np.zeros(3)
+
+    def set_config(self, cfg: LabConfig, surface_changed: bool = True) -> None:
+        """A new configuration: rebuild the surface mesh (if its shape changed) and the path.
+
+        May take a while for mesh surfaces: call it from a worker, never from a GUI callback.
+        """
+        self.device = Phantom(cfg.device)
+        if surface_changed or self.surface_handle is None:
+            self._build_surface(cfg)
+        path = desired_path(cfg)
+        self._path_static = path is not None
+        if path is not None:
+            self.path.points = polyline_segments(path)
+
+    def _build_surface(self, cfg: LabConfig) -> None:
+        surface = cfg.surface.build(cfg.resolved_base())
+        mesh = surface_display_mesh(surface)
+        self.surface = surface
+        self.base_vertices = np.asarray(mesh.vertices, float)
+        self.faces = np.asarray(mesh.faces, np.uint32)
+        normals = np.array([surface.gradient(v) for v in self.base_vertices]) \
+            if len(self.base_vertices) < 20000 else np.asarray(mesh.vertex_normals, float)
+        n = np.linalg.norm(normals, axis=1, keepdims=True)
+        self.normals = normals / np.where(n > 1e-12, n, 1.0)
+        self._dented = False
+        if self.surface_handle is not None:
+            self.surface_handle.remove()
+        self.surface_handle = self.scene.add_mesh_simple(
+            "/surface", self.base_vertices, self.faces, color=C_SURFACE, side="double",
+            opacity=0.9, flat_shading=False, cast_shadow=False)
+
+    # ------------------------------------------------------------------ drawing
+    def pose(self, q) -> None:
+        vals = self.device.urdf_joint_values(q)
+        self.urdf.update_cfg(np.array([vals[name] for name in URDF_JOINTS]))
+
+    def update(self, row: dict, trail: dict | None = None) -> None:
+        """Draw one frame from the latest logged row (and the recent window for the trail)."""
+        self.frames += 1
+        if not row or "x" not in row or not math.isfinite(row.get("x", math.nan)):
+            if row and "q_now" in row:
+                self.pose(row["q_now"])
+            return
+        opt = self.options
+        q = np.array([row["q1"], row["q2"], row["q3"]])
+        x = np.array([row["x"], row["y"], row["z"]])
+        xd = np.array([row["x_d"], row["y_d"], row["z_d"]])
+        self.pose(q)
+        self.xd_marker.position = tuple(xd)
+        if math.isfinite(row.get("x_l", math.nan)):
+            self.local_marker.position = (row["x_l"], row["y_l"], row["z_l"])
+            self.local_marker.visible = True
+        elif self.local_marker.visible:
+            self.local_marker.visible = False
+        # normal and tangential velocity at the tip
+        g = self.surface.gradient(x)
+        gn = float(np.linalg.norm(g))
+        n = g / gn if gn > 1e-12 else np.array([0.0, 0.0, 1.0])
+        s = 1.0 / max(opt.force_scale, 1e-9)  # metres per newton
+        self._set_arrow(self.arrow_fr, opt.show_fr, x, n * row["f_r"] * s)
+        self._set_arrow(self.arrow_fd, opt.show_fd, x + 0.004 * _tangent(n), n * row["f_d"] * s)
+        v = np.array([row["xdot"], row["ydot"], row["zdot"]])
+        vt = v - (v @ n) * n
+        vtn = float(np.linalg.norm(vt))
+        fT = abs(row.get("f_T", 0.0))
+        if vtn > 1e-6 and fT > 0.0:
+            self._set_arrow(self.arrow_fT, opt.show_fT, x, -vt / vtn * fT * s)
+        else:
+            self._set_arrow(self.arrow_fT, False, x, np.zeros(3))
+        # the dent (phase c: the tip is inside the object)
+        phi = row.get("phi", 0.0)
+        if phi < 0.0 and math.isfinite(phi):
+            depth = -phi * max(opt.deform_gain, 0.0)
+            contact = x - phi * n  # the surface point above the tip
+            self.surface_handle.vertices = dent(self.base_vertices, self.normals, contact,
+                                                depth).astype(np.float32)
+            if not self._dented:
+                self.surface_handle.color = C_SURFACE_PRESSED
+            self._dented = True
+        elif self._dented:
+            self.surface_handle.vertices = self.base_vertices.astype(np.float32)
+            self.surface_handle.color = C_SURFACE
+            self._dented = False
+        # trail and (live) desired path
+        if trail is not None and len(trail.get("t", ())) > 1:
+            if opt.show_trail:
+                self.trail.points = polyline_segments(
+                    np.column_stack([trail["x"], trail["y"], trail["z"]]), 300)
+            if not self._path_static and opt.show_path:
+                self.path.points = polyline_segments(
+                    np.column_stack([trail["x_d"], trail["y_d"], trail["z_d"]]), 300)
+        self.trail.visible = opt.show_trail
+        self.path.visible = opt.show_path
+
+    @staticmethod
+    def _set_arrow(handle, show: bool, origin: np.ndarray, vec: np.ndarray) -> None:
+        visible = bool(show) and float(np.linalg.norm(vec)) > 1e-4
+        if visible:
+            handle.points = arrow_from(origin, vec)
+        if handle.visible != visible:
+            handle.visible = visible
+
+
+def _tangent(n: np.ndarray) -> np.ndarray:
+    """A unit vector orthogonal to n (to draw f_d beside f_r)."""
+    a = np.cross(n, [0.0, 1.0, 0.0])
+    if np.linalg.norm(a) < 1e-6:
+        a = np.cross(n, [1.0, 0.0, 0.0])
+    return a / np.linalg.norm(a)

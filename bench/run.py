@@ -1,0 +1,318 @@
+"""haptic-lab benchmarks: ``python bench/run.py [--quick] [--json PATH]`` (or ``haptic-lab bench``).
+
+Prints one table: each figure is the median of several repeats after a warm-up (the compiled
+kernels load from numba's cache, or compile, before anything is timed), with its target and
+whether it is met. Figures whose code is not there (the stiff reference, the live simulation
+thread, the mesh surface) say so in their row instead of stopping the run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+import time
+import traceback
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+for p in (str(HERE), str(ROOT)):
+    if p not in sys.path:
+        sys.path.insert(0, p)
+
+import numpy as np  # noqa: E402
+
+from haptic_model import load_preset, simulate  # noqa: E402
+from haptic_model.simulation import NCOL, Engine  # noqa: E402
+
+# the mesh variant: the sphere preset's sphere, as an icosphere mesh (same centre and radius),
+# so the projected circle lies on it
+MESH_OVERRIDES = ['surface.kind="mesh"', 'surface.mesh_primitive="icosphere"',
+                  "surface.center=[0.16, 0.0, -0.16]", "surface.mesh_scale=0.06"]
+
+
+class Table:
+    def __init__(self):
+        self.rows: list[dict] = []
+
+    def add(self, name, value=None, unit="", target=None, note="", fmt="{:.3g}"):
+        """target: None or (op, bound) with op '<=' or '>='."""
+        met = None
+        if target is not None and isinstance(value, (int, float)) and math.isfinite(value):
+            op, bound = target
+            met = value <= bound if op == "<=" else value >= bound
+        row = {"figure": name, "value": value, "unit": unit,
+               "target": f"{target[0]} {target[1]:g}" if target else "",
+               "met": met, "note": note}
+        row["_text"] = fmt.format(value) if isinstance(value, (int, float)) else (
+            "n/a" if value is None else str(value))
+        self.rows.append(row)
+        print(f"  {name}: {row['_text']} {unit} {note}".rstrip(), file=sys.stderr, flush=True)
+        return row
+
+    def render(self) -> str:
+        head = ["figure", "value", "unit", "target", "met", "note"]
+        body = [[r["figure"], r["_text"], r["unit"], r["target"] or "-",
+                 {True: "yes", False: "NO", None: "-"}[r["met"]], r["note"]] for r in self.rows]
+        widths = [max(len(head[i]), *(len(b[i]) for b in body)) for i in range(len(head) - 1)]
+        align = ["<", ">", "<", "<", "<"]
+
+        def line(cells):
+            parts = [f"{c:{a}{w}}" for c, a, w in zip(cells, align, widths)]
+            return "  ".join(parts + [cells[-1]]).rstrip()
+
+        out = [line(head), "  ".join("-" * w for w in widths) + "  " + "-" * 4]
+        out += [line(b) for b in body]
+        return "\n".join(out)
+
+    def as_json(self) -> list[dict]:
+        return [{k: v for k, v in r.items() if not k.startswith("_")} for r in self.rows]
+
+
+def median_time(fn, repeats: int, setup=None) -> float:
+    """Median wall time of fn() over repeats (setup() untimed before each)."""
+    ts = []
+    for _ in range(repeats):
+        if setup is not None:
+            setup()
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return statistics.median(ts)
+
+
+def short_error(exc: BaseException) -> str:
+    msg = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    return f"{type(exc).__name__}: {msg}"[:110]
+
+
+# ----------------------------------------------------------------------------- figures
+
+
+def bench_headless(tab: Table, repeats: int) -> float:
+    cfg = load_preset("paper")
+    simulate(cfg, duration=0.05)  # warm-up: load the compiled loop
+    wall = median_time(lambda: simulate(cfg), repeats)
+    tab.add("paper 10 s headless: simulate() wall", wall * 1e3, "ms", ("<=", 33.3),
+            f"median of {repeats}")
+    tab.add("paper 10 s headless: real-time factor", cfg.sim.duration / wall, "x",
+            (">=", 300.0), fmt="{:.0f}")
+    n = int(round(cfg.sim.duration / cfg.sim.dt))
+    tab.add("paper 10 s headless: us per control step", wall / n * 1e6, "us", ("<=", 3.33),
+            "simulate() wall / steps (set-up and copies incl.)", fmt="{:.2f}")
+    return wall
+
+
+def step_cost(cfg, n: int, repeats: int) -> float:
+    """Median seconds per control step of Engine.step (the compiled loop only)."""
+    eng = Engine(cfg, capacity=n)
+    eng.step(20)  # warm-up
+    eng.reset()
+
+    def go():
+        done = eng.step(n)
+        if done < n:
+            raise RuntimeError(f"stopped after {done} of {n} steps: {eng.diverged}")
+
+    return median_time(go, repeats, setup=eng.reset) / n
+
+
+def bench_steps(tab: Table, repeats: int, n: int) -> None:
+    cases = [
+        ("free motion (free-motion)", "free-motion", []),
+        ("plane contact (paper)", "paper", []),
+        ("sphere (sphere)", "sphere", []),
+        ("mesh icosphere (sphere + kind=mesh)", "sphere", MESH_OVERRIDES),
+        ("guided, two devices (guided)", "guided", []),
+    ]
+    cost = {}
+    for label, preset, ov in cases:
+        try:
+            cfg = load_preset(preset, overrides=ov)
+            c = step_cost(cfg, n, repeats)
+            cost[preset if not ov else "mesh"] = c
+            tab.add(f"us per control step: {label}", c * 1e6, "us", note=f"{n} steps")
+        except Exception as exc:  # the mesh kind may not exist yet: say so and go on
+            tab.add(f"us per control step: {label}", "error", "", note=short_error(exc))
+    if "mesh" in cost and "paper" in cost:
+        tab.add("ratio mesh / plane per step", cost["mesh"] / cost["paper"], "x", ("<=", 2.0),
+                fmt="{:.2f}")
+    else:
+        tab.add("ratio mesh / plane per step", None, "x", ("<=", 2.0), note="mesh row failed")
+    return cost
+
+
+def bench_cli(tab: Table, repeats: int) -> None:
+    exe = Path(sys.executable).parent / "haptic-lab"
+    cmd = [str(exe), "run", "paper"] if exe.exists() else [
+        sys.executable, "-m", "app.cli", "run", "paper"]
+    env = dict(os.environ)
+
+    def go():
+        r = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
+        if r.returncode != 0:
+            last = (r.stderr.strip().splitlines() or [""])[-1]
+            raise RuntimeError(f"`haptic-lab run paper` exited {r.returncode}: {last}")
+
+    try:
+        go()  # warm-up: page cache, numba cache index
+        wall = median_time(go, repeats)
+        tab.add("CLI `haptic-lab run paper` (process start incl.)", wall, "s", ("<=", 1.5),
+                f"median of {repeats}", fmt="{:.2f}")
+    except Exception as exc:
+        tab.add("CLI `haptic-lab run paper` (process start incl.)", "error", "s", ("<=", 1.5),
+                short_error(exc))
+
+
+def bench_memory(tab: Table) -> None:
+    import tracemalloc
+
+    cfg = load_preset("paper")
+    rows = int(round(60.0 / cfg.sim.dt))
+    theory = rows * NCOL * 8
+    tab.add("log memory per simulated minute (rows x cols x 8)", theory / 1e6, "MB",
+            note=f"{rows} rows x {NCOL} columns x 8 B", fmt="{:.2f}")
+    simulate(cfg, duration=0.05)
+    tracemalloc.start()
+    try:
+        tracemalloc.reset_peak()
+        base = tracemalloc.get_traced_memory()[0]
+        run = simulate(cfg, duration=60.0)
+        cur, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    kept = sum(a.nbytes for a in run.columns.values())
+    tab.add("simulate(60 s): tracemalloc peak", (peak - base) / 1e6, "MB",
+            note=f"{(peak - base) / theory:.1f}x the log", fmt="{:.2f}")
+    tab.add("simulate(60 s): retained by the Run", (cur - base) / 1e6, "MB",
+            note=f"columns {kept / 1e6:.2f} MB", fmt="{:.2f}")
+
+
+def bench_reference(tab: Table, engine_wall_10s: float, seconds: float) -> None:
+    try:
+        from haptic_model.reference import simulate_reference
+    except ImportError as exc:
+        tab.add("stiff reference (scipy) vs engine", "missing", "",
+                note=f"haptic_model.reference.simulate_reference: {short_error(exc)}")
+        return
+    cfg = load_preset("paper")
+    try:
+        t0 = time.perf_counter()
+        simulate_reference(cfg, duration=seconds)
+        wall = time.perf_counter() - t0
+    except Exception as exc:
+        tab.add("stiff reference (scipy) vs engine", "error", "", note=short_error(exc))
+        return
+    tab.add(f"stiff reference: wall for {seconds:g} s of paper", wall, "s",
+            note="1 run (slow)", fmt="{:.2f}")
+    engine_per_s = engine_wall_10s / cfg.sim.duration
+    tab.add("ratio reference / engine per simulated s", wall / seconds / engine_per_s, "x",
+            fmt="{:.0f}")
+
+
+def bench_numpy(tab: Table, repeats: int, compiled_free: float | None) -> None:
+    import numpy_step as ns
+
+    from haptic_model import Phantom
+
+    cfg = load_preset("free-motion")
+    dev = Phantom(cfg.device)
+    q = np.array([0.1, 0.3, 0.5])
+    qd = np.array([0.5, -0.3, 0.2])
+    tau = np.array([0.05, 0.1, -0.05])
+    a = ns.rk4_hold(dev, q, qd, tau, cfg.sim.dt, cfg.sim.substeps)
+    b = ns.compiled_rk4_hold(dev, q, qd, tau, cfg.sim.dt, cfg.sim.substeps)
+    diff = max(float(np.max(np.abs(a[0] - b[0]))), float(np.max(np.abs(a[1] - b[1]))))
+    n = 300
+    ns.control_step(dev, q, qd, tau, cfg.sim.dt, cfg.sim.substeps)
+
+    def go():
+        s = (q, qd)
+        for _ in range(n):
+            qn, qdn, _, _ = ns.control_step(dev, s[0], s[1], tau, cfg.sim.dt, cfg.sim.substeps)
+            s = (qn, qdn)
+
+    per = median_time(go, repeats) / n
+    tab.add("numpy plant step (free motion, RK4 x2)", per * 1e6, "us",
+            note=f"bench/numpy_step.py; |diff vs compiled| = {diff:.1e}", fmt="{:.0f}")
+    if compiled_free:
+        tab.add("ratio numpy plant step / compiled full step", per / compiled_free, "x",
+                note="compiled step includes controller + log", fmt="{:.0f}")
+
+
+def bench_simthread(tab: Table, seconds: float) -> None:
+    name = "live SimThread at 1x: share of a core"
+    try:
+        from app.simthread import SimThread
+    except Exception as exc:
+        tab.add(name, None, "%", note=f"n/a: app.simthread not importable ({short_error(exc)})")
+        return
+    try:
+        th = SimThread(load_preset("paper"))
+        th.set_speed(1.0)
+        th.start()
+        time.sleep(0.3)  # let it anchor
+        c0, w0, k0 = time.process_time(), time.perf_counter(), th.status()["k"]
+        time.sleep(seconds)
+        c1, w1 = time.process_time(), time.perf_counter()
+        st = th.status()
+        th.stop()
+    except Exception as exc:
+        tab.add(name, None, "%", note=f"n/a: {short_error(exc)}")
+        return
+    share = (c1 - c0) / (w1 - w0) * 100.0
+    steps = st["k"] - k0
+    extra = f"; error: {st['error'].strip().splitlines()[-1]}" if st.get("error") else ""
+    tab.add(name, share, "%", note=f"process CPU over {w1 - w0:.1f} s wall, "
+            f"{steps / (w1 - w0) * 1e-3:.2f} k steps/s{extra}", fmt="{:.2f}")
+
+
+# ----------------------------------------------------------------------------- main
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repeats, shorter runs")
+    ap.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
+    args = ap.parse_args(argv)
+    rep = 2 if args.quick else 5
+    t_start = time.perf_counter()
+    tab = Table()
+    print("warming up the compiled kernels ...", file=sys.stderr, flush=True)
+    for preset in ("paper", "free-motion", "sphere", "guided"):
+        simulate(load_preset(preset), duration=0.05)
+
+    engine_wall = bench_headless(tab, rep)
+    bench_cli(tab, 3 if args.quick else 5)
+    cost = bench_steps(tab, rep, 2000 if args.quick else 5000)
+    for fn in (lambda: bench_memory(tab),
+               lambda: bench_reference(tab, engine_wall, 0.5 if args.quick else 1.0),
+               lambda: bench_numpy(tab, rep, cost.get("free-motion")),
+               lambda: bench_simthread(tab, 1.5 if args.quick else 3.0)):
+        try:
+            fn()
+        except Exception as exc:  # one broken figure must not hide the others
+            traceback.print_exc()
+            tab.add("(bench error)", "error", note=short_error(exc))
+
+    print()
+    print(f"haptic-lab bench ({'quick, ' if args.quick else ''}median of {rep} unless noted; "
+          f"{os.cpu_count()} cores; python {sys.version.split()[0]}; "
+          f"{time.perf_counter() - t_start:.0f} s)")
+    print(tab.render())
+    if args.json:
+        from haptic_model.simulation import atomic_write_text
+
+        atomic_write_text(Path(args.json), json.dumps(
+            {"quick": args.quick, "repeats": rep, "figures": tab.as_json()}, indent=2) + "\n")
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
