@@ -11,6 +11,7 @@ viser's frame (``+z`` up).
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -126,6 +127,7 @@ class LabScene:
         self.scene = server.scene
         self.options = DisplayOptions()
         self.frames = 0  # number of update() calls (the drawing loop's frame count)
+        self.lock = threading.Lock()
         server.initial_camera.position = (0.50, -0.42, 0.16)
         server.initial_camera.look_at = (0.12, 0.0, -0.09)
         self.scene.add_grid("/floor", width=0.6, height=0.6, cell_size=0.02,
@@ -169,31 +171,42 @@ class LabScene:
         """A new configuration: rebuild the surface mesh (if its shape changed) and the path.
 
         May take a while for mesh surfaces: call it from a worker, never from a GUI callback.
+        The mesh is built first, then swapped in under the drawing lock.
         """
-        self.device = Phantom(cfg.device)
-        if surface_changed or self.surface_handle is None:
-            self._build_surface(cfg)
+        device = Phantom(cfg.device)
+        built = self._surface_data(cfg) if surface_changed or self.surface_handle is None \
+            else None
         path = desired_path(cfg)
-        self._path_static = path is not None
-        if path is not None:
-            self.path.points = polyline_segments(path)
+        with self.lock:
+            self.device = device
+            if built is not None:
+                self._install_surface(*built)
+            self._path_static = path is not None
+            if path is not None:
+                self.path.points = polyline_segments(path)
 
-    def _build_surface(self, cfg: LabConfig) -> None:
+    @staticmethod
+    def _surface_data(cfg: LabConfig):
         surface = cfg.surface.build(cfg.resolved_base())
         mesh = surface_display_mesh(surface)
-        self.surface = surface
-        self.base_vertices = np.asarray(mesh.vertices, float)
-        self.faces = np.asarray(mesh.faces, np.uint32)
-        normals = np.array([surface.gradient(v) for v in self.base_vertices]) \
-            if len(self.base_vertices) < 20000 else np.asarray(mesh.vertex_normals, float)
+        verts = np.asarray(mesh.vertices, float)
+        faces = np.asarray(mesh.faces, np.uint32)
+        if len(verts) < 20000:
+            normals = np.array([surface.gradient(v) for v in verts])
+        else:
+            normals = np.asarray(mesh.vertex_normals, float)
         n = np.linalg.norm(normals, axis=1, keepdims=True)
-        self.normals = normals / np.where(n > 1e-12, n, 1.0)
+        return surface, verts, faces, normals / np.where(n > 1e-12, n, 1.0)
+
+    def _install_surface(self, surface, verts, faces, normals) -> None:
+        self.surface, self.base_vertices, self.faces, self.normals = (
+            surface, verts, faces, normals)
         self._dented = False
         if self.surface_handle is not None:
             self.surface_handle.remove()
         self.surface_handle = self.scene.add_mesh_simple(
-            "/surface", self.base_vertices, self.faces, color=C_SURFACE, side="double",
-            opacity=0.9, flat_shading=False, cast_shadow=False)
+            "/surface", verts, faces, color=C_SURFACE, side="double", opacity=0.9,
+            flat_shading=False, cast_shadow=False)
 
     # ------------------------------------------------------------------ drawing
     def pose(self, q) -> None:
@@ -202,6 +215,10 @@ class LabScene:
 
     def update(self, row: dict, trail: dict | None = None) -> None:
         """Draw one frame from the latest logged row (and the recent window for the trail)."""
+        with self.lock:
+            self._update(row, trail)
+
+    def _update(self, row: dict, trail: dict | None) -> None:
         self.frames += 1
         if not row or "x" not in row or not math.isfinite(row.get("x", math.nan)):
             if row and "q_now" in row:

@@ -15,7 +15,8 @@ Free motion (MODEL-NOTES §4), with alpha = alpha(t) of the TBG (eqs. 28-31):
 Constrained motion, J_phi = grad(phi)^T J_hat, N the contact normaliser (see contact.py):
 
     Q = I - J_phi^T (J_phi J_phi^T)^-1 J_phi
-    dF = int (f_r - f_d),  S_qF = dF - dF(t0) exp(-kappa (t - t0)),  S_vf = S_qF + gamma_f int sgn(S_qF)
+    dF = int (f_r - f_d),  S_qF = dF - dF(t0) exp(-kappa (t - t0)),
+    S_vf = S_qF + gamma_f int sgn(S_qF)
     qd_r = Q J_hat^-1 Xdot_r + beta J_phi^T / N S_vf                         (20-23)
     S_r = qd - qd_r                                                         (24-27)
     tau = -K_d S_r + J_phi^T / N (-f_d + eta dF)
@@ -100,7 +101,8 @@ class ControllerParams:
         self.K_d = tuple(float(v) for v in np.broadcast_to(np.asarray(self.K_d, float), (3,)))
         for i, v in enumerate(self.K_d):
             if not (math.isfinite(v) and 0 < v <= 50):
-                raise ValueError(f"K_d[{i}] = {v!r} is not allowed: it must lie in (0, 50] N m s/rad")
+                raise ValueError(
+                    f"K_d[{i}] = {v!r} is not allowed: it must lie in (0, 50] N m s/rad")
         checks = (
             ("kappa", self.kappa, 0.0, 1e4, True), ("gamma_p", self.gamma_p, 0.0, 100.0, False),
             ("gamma_f", self.gamma_f, 0.0, 1e3, False), ("beta", self.beta, 0.0, 1e3, False),

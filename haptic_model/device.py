@@ -130,7 +130,8 @@ class DeviceParams:
                 _check_positive(f"{name}[{i}]", v, allow_zero=True)
         for name in ("B0", "coulomb", "q_lower", "q_upper"):
             if len(getattr(self, name)) != 3:
-                raise ValueError(f"{name} = {getattr(self, name)!r}: it needs 3 values, one a joint")
+                raise ValueError(
+                    f"{name} = {getattr(self, name)!r}: it needs 3 values, one a joint")
         for i in range(3):
             lo, hi = self.q_lower[i], self.q_upper[i]
             if not (-math.pi <= lo < hi <= math.pi):

@@ -24,7 +24,6 @@ from pathlib import Path
 
 import numpy as np
 
-
 from .config import LabConfig
 from .contact import constrained_dynamics
 from .controllers import (

@@ -7,7 +7,8 @@ import pytest
 
 from haptic_model import ObjectParams, load_preset, simulate
 from haptic_model.guide import GuideSession, probe_force
-from haptic_model.presets import apply_overrides, load_preset as load
+from haptic_model.presets import apply_overrides
+from haptic_model.presets import load_preset as load
 from haptic_model.simulation import Engine
 
 PLANE_Z = -0.10
