@@ -6,10 +6,10 @@ Sections (a preset TOML has one table each): ``device``, ``surface``, ``object``
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .checks import in_range, one_of
 from .contact import ObjectParams
 from .controllers import ControllerParams
 from .device import DeviceParams
@@ -55,9 +55,7 @@ class SurfaceParams:
     mesh_resolution: int = 48
 
     def __post_init__(self) -> None:
-        if self.kind not in SURFACE_KINDS:
-            raise ValueError(
-                f"kind = {self.kind!r} is not allowed: choose one of {list(SURFACE_KINDS)}")
+        one_of("kind", self.kind, SURFACE_KINDS)
 
     def build(self, base_dir: Path | None = None) -> Surface:
         """The Surface object (raises ValueError on bad shape parameters)."""
@@ -98,17 +96,10 @@ class SimParams:
     max_joint_speed: float = 200.0
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.dt, (int, float)) and 1e-5 <= self.dt <= 1e-2):
-            raise ValueError(f"dt = {self.dt!r} is not allowed: it must lie in [1e-05, 0.01] s")
-        if not (isinstance(self.substeps, int) and 1 <= self.substeps <= 100):
-            raise ValueError(
-                f"substeps = {self.substeps!r} is not allowed: an integer in [1, 100]")
-        if not (isinstance(self.duration, (int, float)) and 0 < self.duration <= 3600):
-            raise ValueError(
-                f"duration = {self.duration!r} is not allowed: it must lie in (0, 3600] s")
-        if not (self.max_joint_speed > 0 and math.isfinite(self.max_joint_speed)):
-            raise ValueError(
-                f"max_joint_speed = {self.max_joint_speed!r} is not allowed: it must be > 0")
+        in_range("dt", self.dt, 1e-5, 1e-2, unit="s")
+        in_range("substeps", self.substeps, 1, 100, integer=True)
+        in_range("duration", self.duration, 0.0, 3600.0, lo_open=True, unit="s")
+        in_range("max_joint_speed", self.max_joint_speed, 0.0, 1e4, lo_open=True, unit="rad/s")
 
 
 @dataclass
@@ -136,12 +127,9 @@ class GuidedParams:
     local_object: ObjectParams = field(default_factory=ObjectParams)
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.delay, (int, float)) and 0.0 <= self.delay <= 1.0):
-            raise ValueError(f"delay = {self.delay!r} is not allowed: it must lie in [0, 1] s")
-        for name in ("hand_stiffness", "hand_damping"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and 0.0 <= v <= 1e5):
-                raise ValueError(f"{name} = {v!r} is not allowed: it must lie in [0, 1e5]")
+        in_range("delay", self.delay, 0.0, 1.0, unit="s")
+        in_range("hand_stiffness", self.hand_stiffness, 0.0, 1e5, unit="N/m")
+        in_range("hand_damping", self.hand_damping, 0.0, 1e5, unit="N s/m")
 
 
 @dataclass

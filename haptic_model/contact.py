@@ -36,7 +36,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .device import coriolis_qd, gravity3, jacobian9, jdot_qdot, mass4, minv_apply
+from .checks import in_range, one_of
+from .device import (
+    coriolis_qd,
+    gravity3,
+    jacobian9,
+    jdot_qdot,
+    mass4,
+    minv_apply,
+    tip_velocity,
+)
 from .jit import njit
 
 TEXTURE_KINDS = {"none": 0, "time": 1, "spatial": 2}
@@ -83,29 +92,17 @@ class ObjectParams:
     epsilon: float = 1e-6
 
     def __post_init__(self) -> None:
-        def rng(name, v, lo, hi, lo_open=False):
-            ok = isinstance(v, (int, float)) and math.isfinite(v) and (
-                (v > lo) if lo_open else (v >= lo)) and v <= hi
-            if not ok:
-                left = "(" if lo_open else "["
-                raise ValueError(f"{name} = {v!r} is not allowed: it must lie in {left}{lo}, {hi}]")
-
-        rng("m", self.m, 0.0, 1e3, lo_open=True)
-        rng("b", self.b, 0.0, 1e6)
-        rng("k", self.k, 0.0, 1e8)
-        rng("mu", self.mu, 0.0, 2.0)
-        rng("slip_velocity", self.slip_velocity, 0.0, 1.0, lo_open=True)
-        rng("texture_amp", self.texture_amp, 0.0, 20.0)
-        rng("texture_freq", self.texture_freq, 0.0, 500.0)
-        rng("texture_period", self.texture_period, 0.0, 1.0, lo_open=True)
-        rng("epsilon", self.epsilon, 0.0, 1e-2)
-        if self.texture not in TEXTURE_KINDS:
-            raise ValueError(
-                f"texture = {self.texture!r} is not allowed: choose one of {list(TEXTURE_KINDS)}")
-        if self.normaliser not in NORMALISERS:
-            raise ValueError(
-                f"normaliser = {self.normaliser!r} is not allowed: choose one of "
-                f"{list(NORMALISERS)}")
+        in_range("m", self.m, 0.0, 1e3, lo_open=True, unit="kg")
+        in_range("b", self.b, 0.0, 1e6, unit="N s/m")
+        in_range("k", self.k, 0.0, 1e8, unit="N/m")
+        in_range("mu", self.mu, 0.0, 2.0)
+        in_range("slip_velocity", self.slip_velocity, 0.0, 1.0, lo_open=True, unit="m/s")
+        in_range("texture_amp", self.texture_amp, 0.0, 20.0, unit="N")
+        in_range("texture_freq", self.texture_freq, 0.0, 500.0, unit="Hz")
+        in_range("texture_period", self.texture_period, 0.0, 1.0, lo_open=True, unit="m")
+        in_range("epsilon", self.epsilon, 0.0, 1e-2, unit="m")
+        one_of("texture", self.texture, TEXTURE_KINDS)
+        one_of("normaliser", self.normaliser, NORMALISERS)
         d = np.asarray(self.texture_direction, float)
         if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) < 1e-9:
             raise ValueError(
@@ -155,9 +152,7 @@ def constrained_dynamics(dp, op, t, q1, q2, q3, w1, w2, w3, t1, t2, t3, x, y, z,
     (qdd1, qdd2, qdd3, f_r, f_T, phi, phidot) with f_r = 0 when the contact is not active.
     """
     J = jacobian9(dp, q1, q2, q3)
-    vx = J[0] * w1 + J[1] * w2 + J[2] * w3
-    vy = J[3] * w1 + J[4] * w2 + J[5] * w3
-    vz = J[6] * w1 + J[7] * w2 + J[8] * w3
+    vx, vy, vz = tip_velocity(J, w1, w2, w3)
     m11, m22, m23, m33 = mass4(dp, q2, q3)
     c1, c2, c3 = coriolis_qd(dp, q2, q3, w1, w2, w3)
     _, g2, g3 = gravity3(dp, q2, q3)

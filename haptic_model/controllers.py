@@ -42,6 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .checks import in_range, one_of
 from .contact import OP_EPS, normaliser
 from .device import DP_TAUMAX, jacobian9
 from .jit import njit
@@ -100,24 +101,17 @@ class ControllerParams:
     def __post_init__(self) -> None:
         self.K_d = tuple(float(v) for v in np.broadcast_to(np.asarray(self.K_d, float), (3,)))
         for i, v in enumerate(self.K_d):
-            if not (math.isfinite(v) and 0 < v <= 50):
-                raise ValueError(
-                    f"K_d[{i}] = {v!r} is not allowed: it must lie in (0, 50] N m s/rad")
-        checks = (
-            ("kappa", self.kappa, 0.0, 1e4, True), ("gamma_p", self.gamma_p, 0.0, 100.0, False),
-            ("gamma_f", self.gamma_f, 0.0, 1e3, False), ("beta", self.beta, 0.0, 1e3, False),
-            ("eta", self.eta, 0.0, 1e4, False), ("gamma_2", self.gamma_2, 0.0, 100.0, False),
-            ("mu", self.mu, 0.0, 1e6, True), ("lift_band", self.lift_band, 0.0, 1.0, False),
-            ("jacobian_error", self.jacobian_error, -0.5, 0.5, False),
-        )
-        for name, v, lo, hi, open_lo in checks:
-            ok = isinstance(v, (int, float)) and math.isfinite(v) and v <= hi and (
-                v > lo if open_lo else v >= lo)
-            if not ok:
-                left = "(" if open_lo else "["
-                raise ValueError(f"{name} = {v!r} is not allowed: it must lie in {left}{lo}, {hi}]")
-        if self.sign not in SIGNS:
-            raise ValueError(f"sign = {self.sign!r} is not allowed: choose one of {list(SIGNS)}")
+            in_range(f"K_d[{i}]", v, 0.0, 50.0, lo_open=True, unit="N m s/rad")
+        in_range("kappa", self.kappa, 0.0, 1e4, lo_open=True, unit="1/s")
+        in_range("gamma_p", self.gamma_p, 0.0, 100.0)
+        in_range("gamma_f", self.gamma_f, 0.0, 1e3)
+        in_range("beta", self.beta, 0.0, 1e3)
+        in_range("eta", self.eta, 0.0, 1e4)
+        in_range("gamma_2", self.gamma_2, 0.0, 100.0)
+        in_range("mu", self.mu, 0.0, 1e6, lo_open=True)
+        in_range("lift_band", self.lift_band, 0.0, 1.0, unit="m")
+        in_range("jacobian_error", self.jacobian_error, -0.5, 0.5)
+        one_of("sign", self.sign, SIGNS)
 
     def pack(self, tbg) -> np.ndarray:
         cp = np.zeros(CP_SIZE)

@@ -228,6 +228,14 @@ def jacobian9(dp, q1, q2, q3):
 
 
 @njit
+def tip_velocity(J, w1, w2, w3):
+    """xdot = J qd for a row-major 9-tuple J."""
+    return (J[0] * w1 + J[1] * w2 + J[2] * w3,
+            J[3] * w1 + J[4] * w2 + J[5] * w3,
+            J[6] * w1 + J[7] * w2 + J[8] * w3)
+
+
+@njit
 def jdot_qdot(dp, q1, q2, q3, w1, w2, w3):
     """J'(q, qd) qd: the tip acceleration at zero joint acceleration [m/s^2]."""
     l1, l2 = dp[DP_L1], dp[DP_L2]

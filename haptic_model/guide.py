@@ -17,13 +17,13 @@ A session records the guide's motion; :meth:`GuideSession.save` writes it as a r
 from __future__ import annotations
 
 import copy
-import math
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from .checks import in_range
 from .config import LabConfig
 from .contact import ObjectParams, texture_value
 from .simulation import atomic_write_text
@@ -81,8 +81,7 @@ class GuideSession:
     in_contact: bool = False
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.delay) and 0.0 <= self.delay <= 1.0):
-            raise ValueError(f"delay = {self.delay!r} is not allowed: it must lie in [0, 1] s")
+        in_range("delay", self.delay, 0.0, 1.0, unit="s")
 
     def update(self, t: float, x) -> tuple[np.ndarray, np.ndarray, float, bool]:
         """Feed the handle position at time t; returns (X_d, Xdot_d, f_d, contact_started)

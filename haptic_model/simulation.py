@@ -34,7 +34,16 @@ from .controllers import (
     PHASE_NAMES,
     control_step,
 )
-from .device import DP_L1, DP_L2, Phantom, fk, gravity3, jacobian9, passive_torque
+from .device import (
+    DP_L1,
+    DP_L2,
+    Phantom,
+    fk,
+    gravity3,
+    jacobian9,
+    passive_torque,
+    tip_velocity,
+)
 from .jit import njit
 from .surfaces import surface_eval
 from .trajectories import TP_ONS, desired
@@ -132,9 +141,7 @@ def hand_torque(dp, op, hp, kind, sp, grid, tp, table, ext, t, q1, q2, q3, w1, w
         xh, yh, zh, vxh, vyh, vzh = project_on_surface(kind, sp, grid, xh, yh, zh, vxh, vyh, vzh)
     x, y, z = fk(dp, q1, q2, q3)
     J = jacobian9(dp, q1, q2, q3)
-    vx = J[0] * w1 + J[1] * w2 + J[2] * w3
-    vy = J[3] * w1 + J[4] * w2 + J[5] * w3
-    vz = J[6] * w1 + J[7] * w2 + J[8] * w3
+    vx, vy, vz = tip_velocity(J, w1, w2, w3)
     s = surface_eval(kind, sp, grid, x, y, z)
     gn = math.sqrt(s[1] * s[1] + s[2] * s[2] + s[3] * s[3])
     kh, bh = hp[HP_KH], hp[HP_BH]
@@ -177,9 +184,7 @@ def run_loop(n, dt, nsub, dp, dph, kind, sp, grid, op, cp, tp, table, ext,
             xl, yl, zl = fk(dpl, l1, l2, l3)
             Jl = jacobian9(dpl, l1, l2, l3)
             log[row, 34], log[row, 35], log[row, 36] = xl, yl, zl
-            log[row, 37] = Jl[0] * v1 + Jl[1] * v2 + Jl[2] * v3
-            log[row, 38] = Jl[3] * v1 + Jl[4] * v2 + Jl[5] * v3
-            log[row, 39] = Jl[6] * v1 + Jl[7] * v2 + Jl[8] * v3
+            log[row, 37], log[row, 38], log[row, 39] = tip_velocity(Jl, v1, v2, v3)
             log[row, 40] = nl[6]
             for j in range(3):
                 st[ST_QL + j] = nl[j]
@@ -202,9 +207,7 @@ def run_loop(n, dt, nsub, dp, dph, kind, sp, grid, op, cp, tp, table, ext,
         w1, w2, w3 = st[ST_W], st[ST_W + 1], st[ST_W + 2]
         x, y, z = fk(dp, q1, q2, q3)
         J = jacobian9(dp, q1, q2, q3)
-        vx = J[0] * w1 + J[1] * w2 + J[2] * w3
-        vy = J[3] * w1 + J[4] * w2 + J[5] * w3
-        vz = J[6] * w1 + J[7] * w2 + J[8] * w3
+        vx, vy, vz = tip_velocity(J, w1, w2, w3)
         surf = surface_eval(kind, sp, grid, x, y, z)
         phi_xd = surface_eval(kind, sp, grid, xd, yd, zd)[0]
         tau1, tau2, tau3, alpha, phase = control_step(

@@ -15,11 +15,11 @@ so z(t0 + t_b) = z(t0) (delta / (1 + delta))^alpha0 (eq. 31). After t_b the gain
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from .checks import in_range
 from .jit import njit
 
 
@@ -40,15 +40,10 @@ class TBGParams:
     alpha_after: float = 20.0
 
     def __post_init__(self) -> None:
-        checks = (
-            ("t_b", self.t_b, 1e-3, 100.0),
-            ("alpha0", self.alpha0, 1e-3, 100.0),
-            ("delta", self.delta, 1e-9, 10.0),
-            ("alpha_after", self.alpha_after, 0.0, 1e4),
-        )
-        for name, v, lo, hi in checks:
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
-                raise ValueError(f"{name} = {v!r} is not allowed: it must lie in [{lo}, {hi}]")
+        in_range("t_b", self.t_b, 1e-3, 100.0, unit="s")
+        in_range("alpha0", self.alpha0, 1e-3, 100.0)
+        in_range("delta", self.delta, 1e-9, 10.0)
+        in_range("alpha_after", self.alpha_after, 0.0, 1e4, unit="1/s")
 
     def prediction(self, z0: float) -> float:
         """|z(t0 + t_b)| predicted by eq. (31) with the 1 + delta normalisation."""

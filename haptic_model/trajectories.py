@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .checks import one_of
 from .jit import njit
 from .tbg import xi_quintic
 
@@ -79,8 +80,7 @@ class TrajectoryParams:
     start_in_contact: bool = True
 
     def __post_init__(self) -> None:
-        if self.kind not in KINDS:
-            raise ValueError(f"kind = {self.kind!r} is not allowed: choose one of {list(KINDS)}")
+        one_of("kind", self.kind, KINDS)
         for name in ("h", "k", "r", "z1", "z2", "omega", "omega2", "omega3", "f1", "f2"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v)):
