@@ -141,9 +141,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.command is None:
-        args = parser.parse_args(["serve"] + (argv or []))
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] == "bench":  # everything after "bench" belongs to bench/run.py
+        args = argparse.Namespace(func=cmd_bench, rest=argv[1:])
+    else:
+        args = parser.parse_args(argv)
+        if args.command is None:
+            args = parser.parse_args(["serve"] + argv)
     try:
         return int(args.func(args) or 0)
     except ValueError as exc:  # bad input: a clear message, no traceback

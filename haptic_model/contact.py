@@ -38,13 +38,14 @@ import numpy as np
 
 from .checks import in_range, one_of
 from .device import (
-    coriolis_qd,
-    gravity3,
-    jacobian9,
-    jdot_qdot,
-    mass4,
+    coriolis_qd_t,
+    gravity3_t,
+    jacobian9_t,
+    jdot_qdot_t,
+    mass4_t,
     minv_apply,
     tip_velocity,
+    trig,
 )
 from .jit import njit
 
@@ -151,11 +152,18 @@ def constrained_dynamics(dp, op, t, q1, q2, q3, w1, w2, w3, t1, t2, t3, x, y, z,
     ``x, y, z`` the tip position and ``surf`` the 10-tuple of ``surface_eval`` there. Returns
     (qdd1, qdd2, qdd3, f_r, f_T, phi, phidot) with f_r = 0 when the contact is not active.
     """
-    J = jacobian9(dp, q1, q2, q3)
+    return constrained_dynamics_t(dp, op, t, trig(q1, q2, q3), w1, w2, w3, t1, t2, t3,
+                                  x, y, z, surf)
+
+
+@njit
+def constrained_dynamics_t(dp, op, t, T, w1, w2, w3, t1, t2, t3, x, y, z, surf):
+    """:func:`constrained_dynamics` with the joint angles given as ``trig(q)``."""
+    J = jacobian9_t(dp, T)
     vx, vy, vz = tip_velocity(J, w1, w2, w3)
-    m11, m22, m23, m33 = mass4(dp, q2, q3)
-    c1, c2, c3 = coriolis_qd(dp, q2, q3, w1, w2, w3)
-    _, g2, g3 = gravity3(dp, q2, q3)
+    m11, m22, m23, m33 = mass4_t(dp, T)
+    c1, c2, c3 = coriolis_qd_t(dp, T, w1, w2, w3)
+    _, g2, g3 = gravity3_t(dp, T)
     # r = tau - h with h = C qd + G (B0 qd is a passive torque inside t1..t3)
     r1, r2, r3 = t1 - c1, t2 - c2 - g2, t3 - c3 - g3
     phi = surf[0]
@@ -171,7 +179,7 @@ def constrained_dynamics(dp, op, t, q1, q2, q3, w1, w2, w3, t1, t2, t3, x, y, z,
     jp3 = gx * J[2] + gy * J[5] + gz * J[8]
     N = normaliser(op, gn, jp1, jp2, jp3)
     # J_phi' qd = xd^T H xd + grad(phi) . (J' qd)
-    ax, ay, az = jdot_qdot(dp, q1, q2, q3, w1, w2, w3)
+    ax, ay, az = jdot_qdot_t(dp, T, w1, w2, w3)
     jpdqd = (surf[4] * vx * vx + surf[7] * vy * vy + surf[9] * vz * vz
              + 2.0 * (surf[5] * vx * vy + surf[6] * vx * vz + surf[8] * vy * vz)
              + gx * ax + gy * ay + gz * az)

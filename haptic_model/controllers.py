@@ -31,8 +31,11 @@ dropped), since along the normal the force channel rules.
 Switching: phase a (phi > epsilon) free law; phase b (|phi| <= epsilon, collision) and phase c
 (phi < -epsilon, deformation) the constrained law, as long as the reference itself lies on or
 inside the object (phi(X_d) <= ``lift_band``; otherwise the free law lifts the stylus off).
-Entering contact re-arms the TBG and restarts the force integrals, so force and position
-converge within t_b of the first touch. Torques saturate at the device's tau_max.
+In phase a with such a reference and f_d > 0 the free law aims ``lift_band`` into the object,
+so the stylus makes contact instead of hovering above it.
+Entering contact re-arms the TBG (unless it was armed less than t_b ago: a bounce is not a
+new touch) and restarts the force integrals, so force and position converge within t_b of the
+first touch. Torques saturate at the device's tau_max.
 """
 
 from __future__ import annotations
@@ -172,19 +175,27 @@ def rearm(cs, t, evx, evy, evz):
 
 @njit
 def control_step(cp, op, dph, cs, t, dt, q1, q2, q3, w1, w2, w3,
-                 x, y, z, vx, vy, vz, xd, yd, zd, vxd, vyd, vzd, fd, f_s, surf, phi_xd):
+                 x, y, z, vx, vy, vz, xd, yd, zd, vxd, vyd, vzd, fd, f_s, surf, surf_d):
     """One 1 kHz step of the switched controller; updates ``cs``, returns (tau1..3, alpha, phase).
 
-    ``dph`` is the packed device of the ESTIMATED Jacobian; ``surf`` the surface at x;
-    ``f_s`` the force sensor reading; ``phi_xd`` = phi(X_d).
+    ``dph`` is the packed device of the ESTIMATED Jacobian; ``surf`` the surface at x and
+    ``surf_d`` at X_d; ``f_s`` the force sensor reading.
     """
     phase = phase_of(op, surf[0])
-    mode = 1.0 if (phase != PHASE_A and phi_xd <= cp[CP_LIFT]) else 0.0
+    on_object = surf_d[0] <= cp[CP_LIFT]
+    mode = 1.0 if (phase != PHASE_A and on_object) else 0.0
+    if mode == 0.0 and on_object and fd > 0.0:
+        # approach: the reference lies on the object and asks for a force, so aim lift_band
+        # into it; otherwise the free law would hover just above the surface, never touching
+        gn = math.sqrt(surf_d[1] * surf_d[1] + surf_d[2] * surf_d[2] + surf_d[3] * surf_d[3])
+        push = cp[CP_LIFT] / gn
+        xd, yd, zd = xd - push * surf_d[1], yd - push * surf_d[2], zd - push * surf_d[3]
     ex, ey, ez = x - xd, y - yd, z - zd
     evx, evy, evz = vx - vxd, vy - vyd, vz - vzd
     if mode == 1.0 and cs[CS_MODE] == 0.0:  # contact starts: restart the force channel
         cs[CS_DF], cs[CS_SIGF] = 0.0, 0.0
-        if cp[CP_REARM_CONTACT] == 1.0:
+        # re-arm the TBG, unless it was armed less than t_b ago (a bounce, not a new touch)
+        if cp[CP_REARM_CONTACT] == 1.0 and t - cs[CS_T0] >= cp[CP_TB]:
             cs[CS_REARM] = 1.0
     cs[CS_MODE] = mode
     cs[CS_PHASE] = phase

@@ -136,8 +136,8 @@ class DeviceParams:
             lo, hi = self.q_lower[i], self.q_upper[i]
             if not (-math.pi <= lo < hi <= math.pi):
                 raise ValueError(
-                    f"joint limits of q{i + 1} = ({lo!r}, {hi!r}) are not allowed: "
-                    "they must satisfy -pi <= lower < upper <= pi"
+                    f"q_lower[{i}] = {lo!r}, q_upper[{i}] = {hi!r} (joint limits of q{i + 1}) "
+                    "are not allowed: they must satisfy -pi <= q_lower < q_upper <= pi [rad]"
                 )
 
     def inertias(self) -> dict[str, float]:
@@ -207,24 +207,41 @@ class DeviceParams:
 
 
 @njit
-def fk(dp, q1, q2, q3):
-    """Forward kinematics x(q) of the stylus tip in the world frame [m]."""
-    l1, l2 = dp[DP_L1], dp[DP_L2]
-    r = l1 * math.cos(q2) + l2 * math.sin(q3)
-    return r * math.cos(q1), r * math.sin(q1), l1 * math.sin(q2) - l2 * math.cos(q3)
+def trig(q1, q2, q3):
+    """(cos q1, sin q1, cos q2, sin q2, cos q3, sin q3): computed once, shared by the kernels."""
+    return math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2), math.cos(q3), math.sin(q3)
 
 
 @njit
-def jacobian9(dp, q1, q2, q3):
-    """Analytic Jacobian J(q) = dx/dq, row-major 9-tuple (the paper's script-J of eq. 1)."""
+def fk_t(dp, T):
+    """Forward kinematics x(q) of the stylus tip in the world frame [m], from ``trig(q)``."""
+    c1, s1, c2, s2, c3, s3 = T
     l1, l2 = dp[DP_L1], dp[DP_L2]
-    c1, s1 = math.cos(q1), math.sin(q1)
-    c2, s2 = math.cos(q2), math.sin(q2)
-    c3, s3 = math.cos(q3), math.sin(q3)
+    r = l1 * c2 + l2 * s3
+    return r * c1, r * s1, l1 * s2 - l2 * c3
+
+
+@njit
+def fk(dp, q1, q2, q3):
+    """Forward kinematics x(q) of the stylus tip in the world frame [m]."""
+    return fk_t(dp, trig(q1, q2, q3))
+
+
+@njit
+def jacobian9_t(dp, T):
+    """Analytic Jacobian J(q) = dx/dq, row-major 9-tuple (the paper's script-J of eq. 1)."""
+    c1, s1, c2, s2, c3, s3 = T
+    l1, l2 = dp[DP_L1], dp[DP_L2]
     r = l1 * c2 + l2 * s3
     return (-r * s1, -l1 * s2 * c1, l2 * c3 * c1,
             r * c1, -l1 * s2 * s1, l2 * c3 * s1,
             0.0, l1 * c2, l2 * s3)
+
+
+@njit
+def jacobian9(dp, q1, q2, q3):
+    """Analytic Jacobian J(q) = dx/dq, row-major 9-tuple."""
+    return jacobian9_t(dp, trig(q1, q2, q3))
 
 
 @njit
@@ -236,12 +253,10 @@ def tip_velocity(J, w1, w2, w3):
 
 
 @njit
-def jdot_qdot(dp, q1, q2, q3, w1, w2, w3):
+def jdot_qdot_t(dp, T, w1, w2, w3):
     """J'(q, qd) qd: the tip acceleration at zero joint acceleration [m/s^2]."""
+    c1, s1, c2, s2, c3, s3 = T
     l1, l2 = dp[DP_L1], dp[DP_L2]
-    c1, s1 = math.cos(q1), math.sin(q1)
-    c2, s2 = math.cos(q2), math.sin(q2)
-    c3, s3 = math.cos(q3), math.sin(q3)
     r = l1 * c2 + l2 * s3
     rd = -l1 * s2 * w2 + l2 * c3 * w3
     rdd = -l1 * c2 * w2 * w2 - l2 * s3 * w3 * w3
@@ -252,29 +267,55 @@ def jdot_qdot(dp, q1, q2, q3, w1, w2, w3):
 
 
 @njit
-def mass4(dp, q2, q3):
+def jdot_qdot(dp, q1, q2, q3, w1, w2, w3):
+    """J'(q, qd) qd [m/s^2]."""
+    return jdot_qdot_t(dp, trig(q1, q2, q3), w1, w2, w3)
+
+
+@njit
+def mass4_t(dp, T):
     """Inertia matrix M(q) of eq. (1): (M11, M22, M23, M33); M12 = M13 = 0, M32 = M23."""
-    m11 = (dp[DP_A0] + dp[DP_A2] * math.cos(2.0 * q2) + dp[DP_A3] * math.cos(2.0 * q3)
-           + dp[DP_K] * math.cos(q2) * math.sin(q3))
-    m23 = -0.5 * dp[DP_K] * math.sin(q2 - q3)
+    _, _, c2, s2, c3, s3 = T
+    m11 = (dp[DP_A0] + dp[DP_A2] * (c2 * c2 - s2 * s2) + dp[DP_A3] * (c3 * c3 - s3 * s3)
+           + dp[DP_K] * c2 * s3)
+    m23 = -0.5 * dp[DP_K] * (s2 * c3 - c2 * s3)  # sin(q2 - q3)
     return m11, dp[DP_M22], m23, dp[DP_M33]
 
 
 @njit
-def coriolis_qd(dp, q2, q3, w1, w2, w3):
+def mass4(dp, q2, q3):
+    """Inertia matrix M(q) of eq. (1): (M11, M22, M23, M33)."""
+    return mass4_t(dp, trig(0.0, q2, q3))
+
+
+@njit
+def coriolis_qd_t(dp, T, w1, w2, w3):
     """C(q, qd) qd of eq. (1), C from the Christoffel symbols of M (C32 = -K/2 cos(q2-q3) qd2)."""
+    _, _, c2, s2, c3, s3 = T
     K = dp[DP_K]
-    a2 = -2.0 * dp[DP_A2] * math.sin(2.0 * q2) - K * math.sin(q2) * math.sin(q3)
-    a3 = -2.0 * dp[DP_A3] * math.sin(2.0 * q3) + K * math.cos(q2) * math.cos(q3)
-    p = 0.5 * K * math.cos(q2 - q3)
+    a2 = -4.0 * dp[DP_A2] * s2 * c2 - K * s2 * s3  # dM11/dq2
+    a3 = -4.0 * dp[DP_A3] * s3 * c3 + K * c2 * c3  # dM11/dq3
+    p = 0.5 * K * (c2 * c3 + s2 * s3)  # K/2 cos(q2 - q3)
     return (a2 * w1 * w2 + a3 * w1 * w3,
             -0.5 * a2 * w1 * w1 + p * w3 * w3,
             -0.5 * a3 * w1 * w1 - p * w2 * w2)
 
 
 @njit
-def gravity3(dp, q2, q3):
+def coriolis_qd(dp, q2, q3, w1, w2, w3):
+    """C(q, qd) qd of eq. (1)."""
+    return coriolis_qd_t(dp, trig(0.0, q2, q3), w1, w2, w3)
+
+
+@njit
+def gravity3_t(dp, T):
     """Gravity torque G(q) of eq. (1) [N m]: the gradient of the potential energy."""
+    return 0.0, dp[DP_G2] * T[2], dp[DP_G3] * T[5]
+
+
+@njit
+def gravity3(dp, q2, q3):
+    """Gravity torque G(q) of eq. (1) [N m]."""
     return 0.0, dp[DP_G2] * math.cos(q2), dp[DP_G3] * math.sin(q3)
 
 
@@ -290,9 +331,13 @@ def passive_torque(dp, q1, q2, q3, w1, w2, w3):
     """Joint friction -B0 qd - Fc tanh(qd/v) plus the hard stops at the joint limits [N m]."""
     veps = dp[DP_VEPS]
     ks, bs = dp[DP_KSTOP], dp[DP_BSTOP]
-    out1 = -dp[DP_B0] * w1 - dp[DP_FC] * math.tanh(w1 / veps)
-    out2 = -dp[DP_B0 + 1] * w2 - dp[DP_FC + 1] * math.tanh(w2 / veps)
-    out3 = -dp[DP_B0 + 2] * w3 - dp[DP_FC + 2] * math.tanh(w3 / veps)
+    out1 = -dp[DP_B0] * w1
+    out2 = -dp[DP_B0 + 1] * w2
+    out3 = -dp[DP_B0 + 2] * w3
+    if dp[DP_FC] != 0.0 or dp[DP_FC + 1] != 0.0 or dp[DP_FC + 2] != 0.0:
+        out1 -= dp[DP_FC] * math.tanh(w1 / veps)
+        out2 -= dp[DP_FC + 1] * math.tanh(w2 / veps)
+        out3 -= dp[DP_FC + 2] * math.tanh(w3 / veps)
     qs = (q1, q2, q3)
     ws = (w1, w2, w3)
     stop = [0.0, 0.0, 0.0]

@@ -23,8 +23,10 @@ def _cache_dir() -> str:
     """
     h = hashlib.sha1()
     for f in sorted(Path(__file__).resolve().parent.glob("*.py")):
-        h.update(f.name.encode())
-        h.update(f.read_bytes())
+        src = f.read_bytes()
+        if b"@njit" in src:  # only the modules that hold compiled kernels
+            h.update(f.name.encode())
+            h.update(src)
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
     return str(base / "haptic-lab" / "numba" / h.hexdigest()[:16])
 

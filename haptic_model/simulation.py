@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .config import LabConfig
-from .contact import constrained_dynamics
+from .contact import constrained_dynamics_t
 from .controllers import (
     CS_MODE,
     CS_PHASE,
@@ -39,10 +39,13 @@ from .device import (
     DP_L2,
     Phantom,
     fk,
+    fk_t,
     gravity3,
     jacobian9,
+    jacobian9_t,
     passive_torque,
     tip_velocity,
+    trig,
 )
 from .jit import njit
 from .surfaces import surface_eval
@@ -75,11 +78,12 @@ DIVERGED = {0: "", 1: "the state became NaN or infinite",
 @njit
 def device_rates(dp, op, kind, sp, grid, t, q1, q2, q3, w1, w2, w3, t1, t2, t3):
     """Right-hand side of the DAE for one station: (qdd1..3, f_r, f_T, phi, phidot)."""
-    x, y, z = fk(dp, q1, q2, q3)
+    T = trig(q1, q2, q3)
+    x, y, z = fk_t(dp, T)
     surf = surface_eval(kind, sp, grid, x, y, z)
     p1, p2, p3 = passive_torque(dp, q1, q2, q3, w1, w2, w3)
-    return constrained_dynamics(dp, op, t, q1, q2, q3, w1, w2, w3,
-                                t1 + p1, t2 + p2, t3 + p3, x, y, z, surf)
+    return constrained_dynamics_t(dp, op, t, T, w1, w2, w3,
+                                  t1 + p1, t2 + p2, t3 + p3, x, y, z, surf)
 
 
 @njit
@@ -134,11 +138,26 @@ def project_on_surface(kind, sp, grid, x, y, z, vx, vy, vz):
 
 
 @njit
+def desired_on_surface(kind, sp, grid, tp, table, ext, t):
+    """X_d projected onto phi = 0, and Xdot_d as the derivative of that projected path
+    (central difference), so position and velocity references agree on a curved surface."""
+    xd, yd, zd, vx, vy, vz, fd = desired(tp, table, ext, t)
+    x0, y0, z0, _, _, _ = project_on_surface(kind, sp, grid, xd, yd, zd, vx, vy, vz)
+    h = 1e-4
+    a = desired(tp, table, ext, t + h)
+    b = desired(tp, table, ext, t - h)
+    xa, ya, za, _, _, _ = project_on_surface(kind, sp, grid, a[0], a[1], a[2], 0.0, 0.0, 0.0)
+    xb, yb, zb, _, _, _ = project_on_surface(kind, sp, grid, b[0], b[1], b[2], 0.0, 0.0, 0.0)
+    return (x0, y0, z0, (xa - xb) / (2 * h), (ya - yb) / (2 * h), (za - zb) / (2 * h), fd)
+
+
+@njit
 def hand_torque(dp, op, hp, kind, sp, grid, tp, table, ext, t, q1, q2, q3, w1, w2, w3):
     """The local operator: an impedance on the trajectory plus a pressing force along -n."""
-    xh, yh, zh, vxh, vyh, vzh, fh = desired(tp, table, ext, t)
     if tp[TP_ONS] == 1.0:
-        xh, yh, zh, vxh, vyh, vzh = project_on_surface(kind, sp, grid, xh, yh, zh, vxh, vyh, vzh)
+        xh, yh, zh, vxh, vyh, vzh, fh = desired_on_surface(kind, sp, grid, tp, table, ext, t)
+    else:
+        xh, yh, zh, vxh, vyh, vzh, fh = desired(tp, table, ext, t)
     x, y, z = fk(dp, q1, q2, q3)
     J = jacobian9(dp, q1, q2, q3)
     vx, vy, vz = tip_velocity(J, w1, w2, w3)
@@ -198,21 +217,23 @@ def run_loop(n, dt, nsub, dp, dph, kind, sp, grid, op, cp, tp, table, ext,
             xd, yd, zd = log[rd, 34], log[rd, 35], log[rd, 36]
             vxd, vyd, vzd, fd = log[rd, 37], log[rd, 38], log[rd, 39], log[rd, 40]
         else:
-            xd, yd, zd, vxd, vyd, vzd, fd = desired(tp, table, ext, t)
             if tp[TP_ONS] == 1.0:
-                xd, yd, zd, vxd, vyd, vzd = project_on_surface(kind, sp, grid, xd, yd, zd,
-                                                               vxd, vyd, vzd)
+                xd, yd, zd, vxd, vyd, vzd, fd = desired_on_surface(kind, sp, grid, tp, table,
+                                                                   ext, t)
+            else:
+                xd, yd, zd, vxd, vyd, vzd, fd = desired(tp, table, ext, t)
         # ---- remote station: sensors
         q1, q2, q3 = st[ST_Q], st[ST_Q + 1], st[ST_Q + 2]
         w1, w2, w3 = st[ST_W], st[ST_W + 1], st[ST_W + 2]
-        x, y, z = fk(dp, q1, q2, q3)
-        J = jacobian9(dp, q1, q2, q3)
+        T = trig(q1, q2, q3)
+        x, y, z = fk_t(dp, T)
+        J = jacobian9_t(dp, T)
         vx, vy, vz = tip_velocity(J, w1, w2, w3)
         surf = surface_eval(kind, sp, grid, x, y, z)
-        phi_xd = surface_eval(kind, sp, grid, xd, yd, zd)[0]
+        surf_d = surface_eval(kind, sp, grid, xd, yd, zd)
         tau1, tau2, tau3, alpha, phase = control_step(
             cp, op, dph, cs, t, dt, q1, q2, q3, w1, w2, w3, x, y, z, vx, vy, vz,
-            xd, yd, zd, vxd, vyd, vzd, fd, st[ST_FS], surf, phi_xd)
+            xd, yd, zd, vxd, vyd, vzd, fd, st[ST_FS], surf, surf_d)
         # integrate; nq[6:9] is the contact at t with the new torque (the log's f_r(t))
         nq = rk4_hold(dp, op, kind, sp, grid, t, h, nsub, q1, q2, q3, w1, w2, w3,
                       tau1, tau2, tau3)

@@ -10,7 +10,7 @@ the solution of z' = -alpha(t) z (eq. 28, sign corrected) is
     z(t) = z(t0) [((1 - xi) + delta) / (1 + delta)]^alpha0           (30, normalised)
 
 so z(t0 + t_b) = z(t0) (delta / (1 + delta))^alpha0 (eq. 31). After t_b the gain is the constant
-``alpha_after`` (eq. 29 alone would give alpha = 0 there).
+``alpha_after`` (eq. 29 alone would give alpha = 0 there), reached smoothly over 0.2 t_b.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ class TBGParams:
         t_b: convergence time [s] (> 0), counted from the TBG's start t0.
         alpha0: gain exponent alpha0 = 1 + epsilon [-] (> 0; the paper takes 0 < epsilon << 1).
         delta: offset 0 < delta << 1 [-] that keeps alpha(t) well posed.
-        alpha_after: constant gain used from t0 + t_b on [1/s] (>= 0).
+        alpha_after: constant gain used from t0 + t_b on (blended in over 0.2 t_b) [1/s].
     """
 
     t_b: float = 1.0
@@ -70,10 +70,15 @@ def xi_quintic(t, t0, t_b):
     return xi, dxi
 
 
+RAMP = 0.2  # alpha_after is reached over RAMP * t_b after t0 + t_b
+
+
 @njit
 def alpha_tbg(t, t0, t_b, alpha0, delta, alpha_after):
-    """alpha(t) = alpha0 xi'/((1 - xi) + delta) (eq. 29) before t0 + t_b, alpha_after from then."""
+    """alpha(t) = alpha0 xi'/((1 - xi) + delta) (eq. 29) up to t0 + t_b; then alpha_after,
+    blended in by the same quintic over RAMP t_b (eq. 29 ends at alpha = 0: a step to
+    alpha_after would kick the force channel)."""
     if t - t0 >= t_b:
-        return alpha_after
+        return alpha_after * xi_quintic(t, t0 + t_b, RAMP * t_b)[0]
     xi, dxi = xi_quintic(t, t0, t_b)
     return alpha0 * dxi / ((1.0 - xi) + delta)
