@@ -40,27 +40,30 @@ class Table:
     def __init__(self):
         self.rows: list[dict] = []
 
-    def add(self, name, value=None, unit="", target=None, note="", fmt="{:.3g}"):
-        """target: None or (op, bound) with op '<=' or '>='."""
+    def add(self, name, value=None, unit="", target=None, note="", fmt="{:.3g}", cpu=None):
+        """target: None or (op, bound) with op '<=' or '>='; cpu: the same figure measured in
+        process CPU time (what the code costs when the machine is shared)."""
         met = None
         if target is not None and isinstance(value, (int, float)) and math.isfinite(value):
             op, bound = target
             met = value <= bound if op == "<=" else value >= bound
         row = {"figure": name, "value": value, "unit": unit,
                "target": f"{target[0]} {target[1]:g}" if target else "",
-               "met": met, "note": note}
+               "met": met, "cpu": cpu, "note": note}
         row["_text"] = fmt.format(value) if isinstance(value, (int, float)) else (
             "n/a" if value is None else str(value))
+        row["_cpu"] = fmt.format(cpu) if isinstance(cpu, (int, float)) else "-"
         self.rows.append(row)
         print(f"  {name}: {row['_text']} {unit} {note}".rstrip(), file=sys.stderr, flush=True)
         return row
 
     def render(self) -> str:
-        head = ["figure", "value", "unit", "target", "met", "note"]
+        head = ["figure", "value", "unit", "target", "met", "cpu", "note"]
         body = [[r["figure"], r["_text"], r["unit"], r["target"] or "-",
-                 {True: "yes", False: "NO", None: "-"}[r["met"]], r["note"]] for r in self.rows]
+                 {True: "yes", False: "NO", None: "-"}[r["met"]], r["_cpu"], r["note"]]
+                for r in self.rows]
         widths = [max(len(head[i]), *(len(b[i]) for b in body)) for i in range(len(head) - 1)]
-        align = ["<", ">", "<", "<", "<"]
+        align = ["<", ">", "<", "<", "<", ">"]
 
         def line(cells):
             parts = [f"{c:{a}{w}}" for c, a, w in zip(cells, align, widths)]
@@ -74,16 +77,18 @@ class Table:
         return [{k: v for k, v in r.items() if not k.startswith("_")} for r in self.rows]
 
 
-def median_time(fn, repeats: int, setup=None) -> float:
-    """Median wall time of fn() over repeats (setup() untimed before each)."""
-    ts = []
+def median_time(fn, repeats: int, setup=None) -> tuple[float, float]:
+    """Median wall time and median process CPU time of fn() over repeats (setup() untimed
+    before each)."""
+    ts, cs = [], []
     for _ in range(repeats):
         if setup is not None:
             setup()
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         fn()
         ts.append(time.perf_counter() - t0)
-    return statistics.median(ts)
+        cs.append(time.process_time() - c0)
+    return statistics.median(ts), statistics.median(cs)
 
 
 def short_error(exc: BaseException) -> str:
@@ -94,22 +99,22 @@ def short_error(exc: BaseException) -> str:
 # ----------------------------------------------------------------------------- figures
 
 
-def bench_headless(tab: Table, repeats: int) -> float:
+def bench_headless(tab: Table, repeats: int) -> tuple[float, float]:
     cfg = load_preset("paper")
     simulate(cfg, duration=0.05)  # warm-up: load the compiled loop
-    wall = median_time(lambda: simulate(cfg), repeats)
+    wall, cpu = median_time(lambda: simulate(cfg), repeats)
     tab.add("paper 10 s headless: simulate() wall", wall * 1e3, "ms", ("<=", 33.3),
-            f"median of {repeats}")
+            f"median of {repeats}", cpu=cpu * 1e3)
     tab.add("paper 10 s headless: real-time factor", cfg.sim.duration / wall, "x",
-            (">=", 300.0), fmt="{:.0f}")
+            (">=", 300.0), fmt="{:.0f}", cpu=cfg.sim.duration / cpu)
     n = int(round(cfg.sim.duration / cfg.sim.dt))
     tab.add("paper 10 s headless: us per control step", wall / n * 1e6, "us", ("<=", 3.33),
-            "simulate() wall / steps (set-up and copies incl.)", fmt="{:.2f}")
-    return wall
+            "simulate() / steps (set-up and copies incl.)", fmt="{:.2f}", cpu=cpu / n * 1e6)
+    return wall, cpu
 
 
-def step_cost(cfg, n: int, repeats: int) -> float:
-    """Median seconds per control step of Engine.step (the compiled loop only)."""
+def step_cost(cfg, n: int, repeats: int) -> tuple[float, float]:
+    """Median (wall, CPU) seconds per control step of Engine.step (the compiled loop only)."""
     eng = Engine(cfg, capacity=n)
     eng.step(20)  # warm-up
     eng.reset()
@@ -119,7 +124,8 @@ def step_cost(cfg, n: int, repeats: int) -> float:
         if done < n:
             raise RuntimeError(f"stopped after {done} of {n} steps: {eng.diverged}")
 
-    return median_time(go, repeats, setup=eng.reset) / n
+    wall, cpu = median_time(go, repeats, setup=eng.reset)
+    return wall / n, cpu / n
 
 
 def bench_steps(tab: Table, repeats: int, n: int) -> None:
@@ -134,14 +140,15 @@ def bench_steps(tab: Table, repeats: int, n: int) -> None:
     for label, preset, ov in cases:
         try:
             cfg = load_preset(preset, overrides=ov)
-            c = step_cost(cfg, n, repeats)
-            cost[preset if not ov else "mesh"] = c
-            tab.add(f"us per control step: {label}", c * 1e6, "us", note=f"{n} steps")
+            c, cpu = step_cost(cfg, n, repeats)
+            cost[preset if not ov else "mesh"] = (c, cpu)
+            tab.add(f"us per control step: {label}", c * 1e6, "us", note=f"{n} steps",
+                    fmt="{:.2f}", cpu=cpu * 1e6)
         except Exception as exc:  # the mesh kind may not exist yet: say so and go on
             tab.add(f"us per control step: {label}", "error", "", note=short_error(exc))
     if "mesh" in cost and "paper" in cost:
-        tab.add("ratio mesh / plane per step", cost["mesh"] / cost["paper"], "x", ("<=", 2.0),
-                fmt="{:.2f}")
+        tab.add("ratio mesh / plane per step", cost["mesh"][0] / cost["paper"][0], "x",
+                ("<=", 2.0), fmt="{:.2f}", cpu=cost["mesh"][1] / cost["paper"][1])
     else:
         tab.add("ratio mesh / plane per step", None, "x", ("<=", 2.0), note="mesh row failed")
     return cost
@@ -159,11 +166,25 @@ def bench_cli(tab: Table, repeats: int) -> None:
             last = (r.stderr.strip().splitlines() or [""])[-1]
             raise RuntimeError(f"`haptic-lab run paper` exited {r.returncode}: {last}")
 
+    def child_cpu() -> float:
+        try:
+            import resource
+        except ImportError:  # not POSIX
+            return math.nan
+        ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return ru.ru_utime + ru.ru_stime
+
     try:
         go()  # warm-up: page cache, numba cache index
-        wall = median_time(go, repeats)
-        tab.add("CLI `haptic-lab run paper` (process start incl.)", wall, "s", ("<=", 1.5),
-                f"median of {repeats}", fmt="{:.2f}")
+        walls, cpus = [], []
+        for _ in range(repeats):
+            c0, t0 = child_cpu(), time.perf_counter()
+            go()
+            walls.append(time.perf_counter() - t0)
+            cpus.append(child_cpu() - c0)
+        tab.add("CLI `haptic-lab run paper` (process start incl.)", statistics.median(walls),
+                "s", ("<=", 1.5), f"median of {repeats}; cpu = the child's", fmt="{:.2f}",
+                cpu=statistics.median(cpus))
     except Exception as exc:
         tab.add("CLI `haptic-lab run paper` (process start incl.)", "error", "s", ("<=", 1.5),
                 short_error(exc))
@@ -193,7 +214,7 @@ def bench_memory(tab: Table) -> None:
             note=f"columns {kept / 1e6:.2f} MB", fmt="{:.2f}")
 
 
-def bench_reference(tab: Table, engine_wall_10s: float, seconds: float) -> None:
+def bench_reference(tab: Table, engine_10s: tuple[float, float], seconds: float) -> None:
     try:
         from haptic_model.reference import simulate_reference
     except ImportError as exc:
@@ -202,20 +223,20 @@ def bench_reference(tab: Table, engine_wall_10s: float, seconds: float) -> None:
         return
     cfg = load_preset("paper")
     try:
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         simulate_reference(cfg, duration=seconds)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     except Exception as exc:
         tab.add("stiff reference (scipy) vs engine", "error", "", note=short_error(exc))
         return
     tab.add(f"stiff reference: wall for {seconds:g} s of paper", wall, "s",
-            note="1 run (slow)", fmt="{:.2f}")
-    engine_per_s = engine_wall_10s / cfg.sim.duration
-    tab.add("ratio reference / engine per simulated s", wall / seconds / engine_per_s, "x",
-            fmt="{:.0f}")
+            note="1 run (slow)", fmt="{:.2f}", cpu=cpu)
+    per_s = [v / cfg.sim.duration for v in engine_10s]
+    tab.add("ratio reference / engine per simulated s", wall / seconds / per_s[0], "x",
+            fmt="{:.0f}", cpu=cpu / seconds / per_s[1])
 
 
-def bench_numpy(tab: Table, repeats: int, compiled_free: float | None) -> None:
+def bench_numpy(tab: Table, repeats: int, compiled_free: tuple[float, float] | None) -> None:
     import numpy_step as ns
 
     from haptic_model import Phantom
@@ -237,12 +258,14 @@ def bench_numpy(tab: Table, repeats: int, compiled_free: float | None) -> None:
             qn, qdn, _, _ = ns.control_step(dev, s[0], s[1], tau, cfg.sim.dt, cfg.sim.substeps)
             s = (qn, qdn)
 
-    per = median_time(go, repeats) / n
+    per, per_cpu = (v / n for v in median_time(go, repeats))
     tab.add("numpy plant step (free motion, RK4 x2)", per * 1e6, "us",
-            note=f"bench/numpy_step.py; |diff vs compiled| = {diff:.1e}", fmt="{:.0f}")
+            note=f"bench/numpy_step.py; |diff vs compiled| = {diff:.1e}", fmt="{:.0f}",
+            cpu=per_cpu * 1e6)
     if compiled_free:
-        tab.add("ratio numpy plant step / compiled full step", per / compiled_free, "x",
-                note="compiled step includes controller + log", fmt="{:.0f}")
+        tab.add("ratio numpy plant step / compiled full step", per / compiled_free[0], "x",
+                note="compiled step includes controller + log", fmt="{:.0f}",
+                cpu=per_cpu / compiled_free[1])
 
 
 def bench_simthread(tab: Table, seconds: float) -> None:
@@ -279,6 +302,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats, shorter runs")
     ap.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["--"]:  # `haptic-lab bench -- --quick`
+        argv = argv[1:]
     args = ap.parse_args(argv)
     rep = 2 if args.quick else 5
     t_start = time.perf_counter()
@@ -287,11 +313,11 @@ def main(argv=None) -> int:
     for preset in ("paper", "free-motion", "sphere", "guided"):
         simulate(load_preset(preset), duration=0.05)
 
-    engine_wall = bench_headless(tab, rep)
+    engine = bench_headless(tab, rep)
     bench_cli(tab, 3 if args.quick else 5)
     cost = bench_steps(tab, rep, 2000 if args.quick else 5000)
     for fn in (lambda: bench_memory(tab),
-               lambda: bench_reference(tab, engine_wall, 0.5 if args.quick else 1.0),
+               lambda: bench_reference(tab, engine, 0.5 if args.quick else 1.0),
                lambda: bench_numpy(tab, rep, cost.get("free-motion")),
                lambda: bench_simthread(tab, 1.5 if args.quick else 3.0)):
         try:
@@ -301,9 +327,12 @@ def main(argv=None) -> int:
             tab.add("(bench error)", "error", note=short_error(exc))
 
     print()
+    load = "/".join(f"{v:.1f}" for v in os.getloadavg()) if hasattr(os, "getloadavg") else "?"
     print(f"haptic-lab bench ({'quick, ' if args.quick else ''}median of {rep} unless noted; "
-          f"{os.cpu_count()} cores; python {sys.version.split()[0]}; "
+          f"{os.cpu_count()} cores, load average {load}; python {sys.version.split()[0]}; "
           f"{time.perf_counter() - t_start:.0f} s)")
+    print("value: wall clock (targets judge it); cpu: the same from process CPU time, lower "
+          "when the machine is shared")
     print(tab.render())
     if args.json:
         from haptic_model.simulation import atomic_write_text

@@ -532,7 +532,7 @@ def _check_out(out: Path) -> list[Path]:
             raise ValueError(f"--out {str(out)!r}: the folder is not writable")
         clash = [n for n in (*FIGURES, CSV_NAME, "run.toml", SUMMARY_NAME) if (out / n).is_dir()]
         if clash:
-            raise ValueError(f"--out {str(out)!r}: {clash[0]!r} there is a folder")
+            raise ValueError(f"--out {str(out)!r}: a folder named {clash[0]!r} is in the way")
     missing = []
     p = out.parent
     while not p.exists():
@@ -571,6 +571,7 @@ def _report(cfg, out_dir, duration, command) -> tuple[dict[str, Path], _Ctx]:
     missing = _check_out(out)
     created: list[Path] = []
     tmp: Path | None = None
+    done = False
     try:
         for p in missing:
             p.mkdir()
@@ -582,13 +583,14 @@ def _report(cfg, out_dir, duration, command) -> tuple[dict[str, Path], _Ctx]:
         names, ctx = _write_all(cfg, tmp, duration,
                                 command or _default_command(Path(out_dir), duration))
         result = _move_into_place(tmp, out, names)
-        tmp = None
+        done = True
         return result, ctx
     except OSError as exc:
         raise ValueError(f"--out {str(out)!r}: {exc}") from None
     finally:
-        if tmp is not None:
-            shutil.rmtree(tmp, ignore_errors=True)
+        if not done:
+            if tmp is not None:
+                shutil.rmtree(tmp, ignore_errors=True)
             for p in reversed(created):
                 try:
                     p.rmdir()
@@ -625,12 +627,10 @@ def _write_all(cfg, folder: Path, duration: float | None,
 
 
 def _move_into_place(tmp: Path, out: Path, names: list[str]) -> dict[str, Path]:
-    umask = os.umask(0)
-    os.umask(umask)
-    for n in names:  # mkstemp made some of them private (0600): give them the usual mode
-        os.chmod(tmp / n, 0o666 & ~umask)
+    for n in names:  # mkstemp/mkdtemp make private files (0600): give the usual modes
+        os.chmod(tmp / n, 0o644)
     if not out.exists():
-        os.chmod(tmp, 0o777 & ~umask)
+        os.chmod(tmp, 0o755)
         os.rename(tmp, out)
     else:
         for n in names:

@@ -333,12 +333,17 @@ def _run_dask(tasks: list[tuple], address, progress: bool) -> list[dict]:
     n = len(tasks)
     results: list[dict | None] = [None] * n
     bar = _progress(n, progress)
+    futs = []
     try:
         futs = [client.submit(_task, t, pure=False) for t in tasks]
         index = {f.key: i for i, f in enumerate(futs)}
         for fut in distributed.as_completed(futs):
             results[index[fut.key]] = fut.result()
             bar.update(1)
+    except BaseException:
+        if futs:
+            client.cancel(futs)
+        raise
     finally:
         bar.close()
         if own:
@@ -468,6 +473,11 @@ def main_sweep(args) -> int:
                      workers=args.workers, dask_address=args.dask, progress=True)
     except ImportError as exc:
         print(f"haptic-lab: error: {exc}", file=sys.stderr)
+        return 2
+    except (OSError, TimeoutError) as exc:  # the Dask scheduler cannot be reached
+        if not args.dask:
+            raise
+        print(f"haptic-lab: error: Dask scheduler {args.dask!r}: {exc}", file=sys.stderr)
         return 2
     wall = time.perf_counter() - t0
     print(format_table(rows, list(grid)))

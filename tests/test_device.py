@@ -327,10 +327,21 @@ INITIAL_STATES = [
 ]
 
 
+RUNAWAY_SPEED = 200.0  # rad/s: far above anything a passive arm started at <= 5 rad/s reaches
+
+
+def _runaway(t, y):
+    return RUNAWAY_SPEED - np.abs(y[3:6]).max()
+
+
+_runaway.terminal = True
+
+
 def integrate(rhs, y0, t_end=2.0, n_eval=401):
+    """DOP853 at rtol = atol = 1e-12; a model that injects energy fails fast, not by timeout."""
     sol = solve_ivp(rhs, (0.0, t_end), y0, method="DOP853", rtol=1e-12, atol=1e-12,
-                    t_eval=np.linspace(0.0, t_end, n_eval))
-    assert sol.success, sol.message
+                    t_eval=np.linspace(0.0, t_end, n_eval), events=_runaway)
+    assert sol.status == 0, f"integration stopped at t = {sol.t[-1]:.3g} s: {sol.message}"
     return sol
 
 
