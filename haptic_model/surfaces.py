@@ -13,19 +13,13 @@ array (for a mesh the tricubic B-spline coefficients of its sampled signed dista
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .jit import njit
-from .mesh_sdf import (
-    build_sdf_grid,
-    check_watertight,
-    mesh_sdf_eval,
-    pack_mesh_sdf,
-    spline_coefficients,
-)
+from .mesh_sdf import check_watertight, mesh_sdf_eval, pack_mesh_sdf, sdf_spline_grid
 
 KIND_PLANE, KIND_SPHERE, KIND_WAVY, KIND_MESH = 0, 1, 2, 3
 KINDS = {"plane": KIND_PLANE, "sphere": KIND_SPHERE, "wavy": KIND_WAVY, "mesh": KIND_MESH}
@@ -340,10 +334,11 @@ class MeshSurface(Surface):
     center: tuple[float, float, float] = (0.16, 0.0, -0.16)
     scale: float = 0.06
     resolution: int = 48
-    _unit: object = field(default=None, init=False, repr=False, compare=False)
-    _packed: object = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self):
+        # caches, plain attributes (not dataclass fields: asdict / replace ignore them)
+        self._unit = None  # ((path, primitive), mesh in mesh units)
+        self._packed = None  # (key of the parameters, sp, grid)
         if self.path is not None and not isinstance(self.path, (str, Path)):
             raise ValueError(f"path = {self.path!r} is not allowed: a file name or None")
         if self.path is not None and str(self.path) == "":
@@ -400,9 +395,10 @@ class MeshSurface(Surface):
     def pack(self):
         key = (self._source(), self.center, self.scale, self.resolution)
         if self._packed is None or self._packed[0] != key:
-            origin, h, samples = build_sdf_grid(self._unit_mesh(), resolution=self.resolution)
-            # the signed distance scales with the mesh and moves with it
-            grid = spline_coefficients(samples * self.scale)
+            origin, h, coeffs = sdf_spline_grid(self._unit_mesh(), resolution=self.resolution)
+            # the signed distance (and its spline, linear in the samples) scales with the
+            # mesh and moves with it
+            grid = np.ascontiguousarray(coeffs * self.scale)
             sp = np.zeros(SP_SIZE)
             pack_mesh_sdf(sp, np.asarray(self.center) + self.scale * origin,
                           self.scale * h, grid)
