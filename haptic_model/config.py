@@ -85,7 +85,9 @@ class SimParams:
 
     Attributes:
         dt: control period, zero-order hold on tau [s] (1 ms = the haptic rate).
-        substeps: RK4 sub-steps of the device per control period [-].
+        substeps: RK4 sub-steps of the device per control period [-]: the minimum; with
+            friction the engine adds sub-steps so that the smoothed friction (a stiff damper
+            below slip_velocity) stays inside RK4's stability region.
         duration: default length of a headless run [s].
         max_joint_speed: a joint faster than this marks the run as diverged [rad/s].
     """

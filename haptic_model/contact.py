@@ -83,7 +83,7 @@ class ObjectParams:
     b: float = 30.0
     k: float = 2000.0
     mu: float = 0.0
-    slip_velocity: float = 1e-3
+    slip_velocity: float = 5e-3
     texture: str = "none"
     texture_amp: float = 0.0
     texture_freq: float = 10.0

@@ -5,7 +5,7 @@ for a non-guided configuration, but integrates the PLANT differently:
 
 * the controller is the SAME discrete law: :func:`haptic_model.controllers.control_step` with the
   same packed arrays, called once per control period dt with the sensors read at the control
-  instant t_k = k dt (q, qd, x(q), xdot = J qd, phi and its derivatives at x, phi(X_d)), the
+  instant t_k = k dt (q, qd, x(q), xdot = J qd, phi and its derivatives at x and at X_d), the
   torque held over [t_k, t_k + dt] (zero-order hold) and the force sensor equal to the contact
   force at t_k computed with the PREVIOUS torque (0 at k = 0), exactly as
   :func:`haptic_model.simulation.run_loop` does;
@@ -21,8 +21,10 @@ Contact model (the one ``contact.py`` documents, in matrix form). With h = C qd 
 (tau_p the passive torques, B0 among them), J_phi = grad(phi)^T J and N the normaliser
 (|grad phi| for "newton", ||J_phi J_phi^T|| for "paper"), the contact acts as W^T lambda with
 
-    W^T = J_phi^T - mu N J^T vt_hat          (roughness, eq. 13a: tau_r = J^T f_T,
-                                               f_T = -mu f_r vt_hat, vt_hat = v_t / sqrt(|v_t|^2 + v_s^2))
+    W^T = J_phi^T - mu N J^T vt_hat
+
+(roughness, eq. 13a: tau_r = J^T f_T with f_T = -mu f_r vt_hat, the sliding direction
+vt_hat = v_t / sqrt(|v_t|^2 + slip_velocity^2))
 
 and texture T(t, x) (eq. 14, time or spatial) as the pressing torque -J_phi^T T / N. Requiring
 m phi'' + b phi' + k phi = 0 (eq. 6) with phi'' = J_phi qdd + J_phi' qd gives
@@ -62,7 +64,14 @@ from scipy.integrate import solve_ivp
 from .config import LabConfig
 from .controllers import CS_MODE, CS_REARM, CS_SIZE, control_step
 from .device import DP_L1, DP_L2, Phantom
-from .simulation import COLUMNS, DIVERGED, Run, initial_state, project_on_surface
+from .simulation import (
+    COLUMNS,
+    DIVERGED,
+    Run,
+    desired_on_surface,
+    external_home,
+    initial_state,
+)
 from .trajectories import TP_ONS, desired
 
 __all__ = ["ReferencePlant", "simulate_reference"]
@@ -97,10 +106,9 @@ class ReferencePlant:
         """phi(x(q)): the band test of the contact (active for phi <= epsilon)."""
         return self.surface.phi(self.dev.forward_kinematics(q))
 
-    def _contact(self, t, q, qd, f, M, x, J, xdot, phi, phidot):
+    def _contact(self, t, q, qd, x, J, M, f, xdot, phi, grad, phidot):
         """(lambda, qdd in contact, f_r, f_T) of eq. (15), lambda of either sign."""
         dev, srf, o = self.dev, self.surface, self.obj
-        grad = srf.gradient(x)
         H = srf.hessian(x)
         gnorm = float(np.linalg.norm(grad))
         J_phi = grad @ J
@@ -129,20 +137,20 @@ class ReferencePlant:
         f = tau - dev.coriolis(q, qd) @ qd - dev.gravity(q) + dev.friction(q, qd)
         xdot = J @ qd
         phi = self.surface.phi(x)
-        phidot = float(self.surface.gradient(x) @ xdot)
-        return x, J, M, f, xdot, phi, phidot
+        grad = self.surface.gradient(x)
+        return x, J, M, f, xdot, phi, grad, float(grad @ xdot)
 
     def multiplier(self, t, q, qd, tau) -> float:
         """lambda of eq. (15) at this state, whether or not the contact is active."""
-        x, J, M, f, xdot, phi, phidot = self._common(q, qd, tau)
-        return self._contact(t, q, qd, f, M, x, J, xdot, phi, phidot)[0]
+        return self._contact(t, q, qd, *self._common(q, qd, tau))[0]
 
     def rates(self, t, q, qd, tau, mode: str | None = None):
         q, qd, tau = (np.asarray(v, float) for v in (q, qd, tau))
-        x, J, M, f, xdot, phi, phidot = self._common(q, qd, tau)
+        common = self._common(q, qd, tau)
+        x, J, M, f, xdot, phi, grad, phidot = common
         if mode == "free" or (mode is None and phi > self.obj.epsilon):
             return np.linalg.solve(M, f), 0.0, 0.0, phi, phidot
-        lam, qdd, f_r, f_T = self._contact(t, q, qd, f, M, x, J, xdot, phi, phidot)
+        lam, qdd, f_r, f_T = self._contact(t, q, qd, *common)
         if mode is None and lam <= 0.0:  # unilateral: the stylus leaves
             return np.linalg.solve(M, f), 0.0, 0.0, phi, phidot
         return qdd, f_r, f_T, phi, phidot
@@ -249,7 +257,7 @@ def simulate_reference(cfg: LabConfig, duration: float | None = None, rtol: floa
     op = cfg.object.pack()
     cp = cfg.controller.pack(cfg.tbg)
     tp, table = cfg.trajectory.pack(cfg.resolved_base())
-    ext = np.zeros(7)
+    ext = external_home(cfg)  # the reference of kind "external", as the engine starts it
     dph = device.dp.copy()
     dph[DP_L1] *= 1.0 + cfg.controller.jacobian_error
     dph[DP_L2] *= 1.0 + cfg.controller.jacobian_error
@@ -267,19 +275,20 @@ def simulate_reference(cfg: LabConfig, duration: float | None = None, rtol: floa
     stats = {"nfev": 0, "switches": 0}
     for k in range(n):
         t = k * dt
-        xd, yd, zd, vxd, vyd, vzd, fd = desired(tp, table, ext, t)
         if tp[TP_ONS] == 1.0:
-            xd, yd, zd, vxd, vyd, vzd = project_on_surface(kind, sp, grid, xd, yd, zd,
-                                                           vxd, vyd, vzd)
+            xd, yd, zd, vxd, vyd, vzd, fd = desired_on_surface(kind, sp, grid, tp, table,
+                                                               ext, t)
+        else:
+            xd, yd, zd, vxd, vyd, vzd, fd = desired(tp, table, ext, t)
         # sensors at the control instant
         x = device.forward_kinematics(q)
         v = device.jacobian(q) @ qd
         surf = _surface_tuple(surface, x)
-        phi_xd = float(surface.phi(np.array([xd, yd, zd])))
+        surf_d = _surface_tuple(surface, np.array([xd, yd, zd]))
         tau1, tau2, tau3, alpha, phase = control_step(
             cp, op, dph, cs, t, dt, q[0], q[1], q[2], qd[0], qd[1], qd[2],
             x[0], x[1], x[2], v[0], v[1], v[2], xd, yd, zd, vxd, vyd, vzd, fd,
-            f_sensor, surf, phi_xd)
+            f_sensor, surf, surf_d)
         tau = np.array([tau1, tau2, tau3])
         _, f_r, f_T, _, phidot = plant.rates(t, q, qd, tau)
         y, ok, message, nfev, switches = plant.integrate(

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .config import LabConfig
-from .contact import constrained_dynamics_t
+from .contact import OP_MU, OP_VSLIP, constrained_dynamics_t
 from .controllers import (
     CS_MODE,
     CS_PHASE,
@@ -43,13 +43,15 @@ from .device import (
     gravity3,
     jacobian9,
     jacobian9_t,
+    mass4_t,
+    minv_apply,
     passive_torque,
     tip_velocity,
     trig,
 )
 from .jit import njit
 from .surfaces import surface_eval
-from .trajectories import TP_ONS, desired
+from .trajectories import TP_F1, TP_F2, TP_ONS, desired
 
 # ----------------------------------------------------------------------------- layout
 
@@ -174,6 +176,28 @@ def hand_torque(dp, op, hp, kind, sp, grid, tp, table, ext, t, q1, q2, q3, w1, w
 
 
 @njit
+def friction_substeps(dp, op, T, f_s, dt, nsub):
+    """Sub-steps that keep the smoothed friction inside RK4's stability region.
+
+    Below ``slip_velocity`` the friction of eq. (13) acts as a damper mu f_r / v_s on the tip;
+    with the tip's inverse mass bounded by trace(J M^-1 J^T) its rate must satisfy
+    h * rate <= 1 (RK4 is stable to 2.8). Returns max(nsub, that count), at most 256.
+    """
+    mu = op[OP_MU]
+    if mu == 0.0 or f_s <= 0.0:
+        return nsub
+    J = jacobian9_t(dp, T)
+    m11, m22, m23, m33 = mass4_t(dp, T)
+    tr = 0.0
+    for i in range(3):  # trace of J M^-1 J^T: row i of J through M^-1
+        a1, a2, a3 = minv_apply(m11, m22, m23, m33, J[3 * i], J[3 * i + 1], J[3 * i + 2])
+        tr += J[3 * i] * a1 + J[3 * i + 1] * a2 + J[3 * i + 2] * a3
+    rate = mu * f_s / op[OP_VSLIP] * tr
+    need = int(math.ceil(dt * rate))
+    return min(max(nsub, need), 256)
+
+
+@njit
 def run_loop(n, dt, nsub, dp, dph, kind, sp, grid, op, cp, tp, table, ext,
              dpl, kindl, spl, gridl, opl, hp, st, cs, log, interrupt):
     """Run up to n control steps from step st[ST_K]; rows go to log[k % len(log)].
@@ -182,7 +206,6 @@ def run_loop(n, dt, nsub, dp, dph, kind, sp, grid, op, cp, tp, table, ext,
     thread (new parameters waiting) or when the state diverges (st[ST_DIV] says why).
     """
     cap = log.shape[0]
-    h = dt / nsub
     guided = hp[HP_ON] == 1.0
     dsteps = int(hp[HP_DELAY])
     wmax = hp[HP_MAXW]
@@ -198,13 +221,16 @@ def run_loop(n, dt, nsub, dp, dph, kind, sp, grid, op, cp, tp, table, ext,
             v1, v2, v3 = st[ST_WL], st[ST_WL + 1], st[ST_WL + 2]
             ht1, ht2, ht3 = hand_torque(dpl, opl, hp, kindl, spl, gridl, tp, table, ext, t,
                                         l1, l2, l3, v1, v2, v3)
-            nl = rk4_hold(dpl, opl, kindl, spl, gridl, t, h, nsub, l1, l2, l3, v1, v2, v3,
+            f_est = max(st[ST_FL], tp[TP_F1] + abs(tp[TP_F2]))  # sensor or the hand's press
+            nsl = friction_substeps(dpl, opl, trig(l1, l2, l3), f_est, dt, nsub)
+            nl = rk4_hold(dpl, opl, kindl, spl, gridl, t, dt / nsl, nsl, l1, l2, l3, v1, v2, v3,
                           ht1, ht2, ht3)
             xl, yl, zl = fk(dpl, l1, l2, l3)
             Jl = jacobian9(dpl, l1, l2, l3)
             log[row, 34], log[row, 35], log[row, 36] = xl, yl, zl
             log[row, 37], log[row, 38], log[row, 39] = tip_velocity(Jl, v1, v2, v3)
             log[row, 40] = nl[6]
+            st[ST_FL] = nl[6]
             for j in range(3):
                 st[ST_QL + j] = nl[j]
                 st[ST_WL + j] = nl[3 + j]
@@ -235,7 +261,8 @@ def run_loop(n, dt, nsub, dp, dph, kind, sp, grid, op, cp, tp, table, ext,
             cp, op, dph, cs, t, dt, q1, q2, q3, w1, w2, w3, x, y, z, vx, vy, vz,
             xd, yd, zd, vxd, vyd, vzd, fd, st[ST_FS], surf, surf_d)
         # integrate; nq[6:9] is the contact at t with the new torque (the log's f_r(t))
-        nq = rk4_hold(dp, op, kind, sp, grid, t, h, nsub, q1, q2, q3, w1, w2, w3,
+        ns = friction_substeps(dp, op, T, max(st[ST_FS], fd), dt, nsub)  # sensor or demand
+        nq = rk4_hold(dp, op, kind, sp, grid, t, dt / ns, ns, q1, q2, q3, w1, w2, w3,
                       tau1, tau2, tau3)
         # force sensor for the next step: contact force just before the next torque update
         rs = device_rates(dp, op, kind, sp, grid, t + dt, nq[0], nq[1], nq[2],

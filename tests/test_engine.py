@@ -1,0 +1,313 @@
+"""The fixed-step engine: against an independent stiff solver, run export and its guarantees.
+
+``haptic_model.reference.simulate_reference`` runs the same discrete controller but integrates
+the plant with scipy's Radau (rtol 1e-10, atol 1e-12) on a numpy transcription of eq. (1) with
+the multiplier of eq. (9)/(15); the engine (RK4, 2 sub-steps per 1 ms) must agree with it.
+"""
+
+from __future__ import annotations
+
+import builtins
+import csv
+import io
+import math
+import os
+
+import numpy as np
+import pytest
+
+from haptic_model import COLUMNS, Engine, load_preset, simulate
+from haptic_model.reference import simulate_reference
+from haptic_model.simulation import DIVERGED
+
+CONTRACT = ("t", "q1", "q2", "q3", "x", "y", "z", "x_d", "y_d", "z_d", "e_x", "e_y", "e_z",
+            "f_r", "f_d", "e_f", "phi", "phase", "alpha", "tau1", "tau2", "tau3")
+LOCAL = ("x_l", "y_l", "z_l", "xdot_l", "ydot_l", "zdot_l", "f_l")
+
+
+def tip(run) -> np.ndarray:
+    return np.column_stack([run["x"], run["y"], run["z"]])
+
+
+def assert_runs_identical(a, b) -> None:
+    assert len(a) == len(b)
+    assert a.diverged == b.diverged
+    for c in COLUMNS:
+        np.testing.assert_array_equal(a[c], b[c], err_msg=c)
+
+
+# ----------------------------------------------------------------------------- reference
+
+
+@pytest.fixture(scope="module")
+def paper_pair():
+    cfg = load_preset("paper")
+    return simulate(cfg, duration=2.0), simulate_reference(cfg, duration=2.0)
+
+
+def test_engine_matches_stiff_reference_solver_on_paper_preset(paper_pair):
+    """2 s of the paper preset (through the TBG transient and 1 s of tracking).
+
+    Measured max differences (engine RK4 2x0.5 ms vs Radau rtol 1e-10): tip position 1.0e-11 m,
+    joint angles 8e-11 rad, f_r 3e-11 N, torques 1e-10 N m.
+    """
+    run, ref = paper_pair
+    assert not run.diverged and not ref.diverged
+    assert len(run) == len(ref) == 2000
+    np.testing.assert_array_equal(run.t, ref.t)
+    np.testing.assert_array_equal(run["x_d"], ref["x_d"])
+    dpos = np.linalg.norm(tip(run) - tip(ref), axis=1)
+    assert np.max(dpos) <= 1e-5
+    for c in ("q1", "q2", "q3"):
+        assert np.max(np.abs(run[c] - ref[c])) <= 1e-4
+    assert np.max(np.abs(run["f_r"] - ref["f_r"])) <= 1e-3
+    for c in ("tau1", "tau2", "tau3"):
+        assert np.max(np.abs(run[c] - ref[c])) <= 1e-3
+    np.testing.assert_array_equal(run["phase"], ref["phase"])
+    np.testing.assert_array_equal(run["mode"], ref["mode"])
+
+
+def test_reference_run_has_engine_columns_and_tracks(paper_pair):
+    _, ref = paper_pair
+    assert set(ref.columns) == set(COLUMNS)
+    for c in COLUMNS:
+        assert len(ref[c]) == len(ref)
+        if c in LOCAL:
+            assert np.all(np.isnan(ref[c]))
+        else:
+            assert np.all(np.isfinite(ref[c])), c
+    # the reference is a solver in its own right: it converges as the TBG predicts
+    cfg = ref.config
+    e = np.sqrt(ref["e_x"] ** 2 + ref["e_y"] ** 2 + ref["e_z"] ** 2)
+    i_b = int(np.argmin(np.abs(ref.t - cfg.tbg.t_b)))
+    predicted = e[0] * (cfg.tbg.delta / (1 + cfg.tbg.delta)) ** cfg.tbg.alpha0
+    assert abs(e[i_b] - predicted) <= 0.25 * predicted
+
+
+def test_engine_matches_reference_through_free_to_contact_switch():
+    """The deformable preset approaches in free motion and touches the soft object at ~0.69 s.
+    The reference locates the touch (phi = epsilon) by event location; the engine steps through
+    it (first-order error at the switch). Measured: 4.2e-7 m (1.9e-7 m with 32 sub-steps);
+    the reference with and without event location agree to 4e-14 m."""
+    cfg = load_preset("deformable")
+    run = simulate(cfg, duration=1.2)
+    ref = simulate_reference(cfg, duration=1.2)
+    assert ref.meta["switches"] >= 1  # a located contact switch
+    assert run.phases[0] == "a" and set(run.phases[-100:]) <= {"b", "c"}
+    np.testing.assert_array_equal(run["phase"], ref["phase"])
+    dpos = float(np.max(np.linalg.norm(tip(run) - tip(ref), axis=1)))
+    assert dpos <= 1e-5, f"tip position differs by {dpos:.3g} m"
+    assert np.max(np.abs(run["f_r"] - ref["f_r"])) <= 1e-2
+
+
+def test_reference_rejects_guided_configuration():
+    with pytest.raises(ValueError, match="guided"):
+        simulate_reference(load_preset("guided"), duration=0.01)
+
+
+@pytest.fixture(scope="module")
+def texture_reference():
+    return simulate_reference(load_preset("texture"), duration=0.2)
+
+
+def test_engine_matches_reference_with_roughness_from_rest(texture_reference):
+    """The texture preset (mu = 0.2, spatial texture) from rest, at the preset's 1 kHz x 2 RK4
+    sub-steps. Below slip_velocity the friction acts as a damper mu f_r / v_s ~ 840 N s/m on a
+    tip of ~0.05-0.08 kg, h lambda ~ 5-8 for h = 0.5 ms: beyond RK4's stability limit (2.8).
+    This test first failed (tip 3.2e-5 m off, f_T 0.58 N instead of 0.04 N at t = 3 ms); the
+    engine now adds sub-steps where the friction needs them (simulation.friction_substeps).
+    """
+    ref = texture_reference
+    run = simulate(load_preset("texture"), duration=0.2)
+    dpos = float(np.max(np.linalg.norm(tip(run) - tip(ref), axis=1)))
+    dft = float(np.max(np.abs(run["f_T"] - ref["f_T"])))
+    assert dpos <= 1e-5, f"tip position differs by {dpos:.3g} m (f_T by {dft:.3g} N)"
+    assert dft <= 0.01, f"friction force differs by {dft:.3g} N"
+
+
+def test_engine_converges_to_reference_with_roughness_when_sub_steps_resolve_friction(
+        texture_reference):
+    """Same as above with 8 sub-steps (h lambda ~ 1.3-2): agreement to 1e-9 m (measured 9e-11 m),
+    which shows that the reference's roughness and texture are the engine's model."""
+    ref = texture_reference
+    run = simulate(load_preset("texture", overrides=["sim.substeps=8"]), duration=0.2)
+    assert np.max(np.linalg.norm(tip(run) - tip(ref), axis=1)) <= 1e-9
+    assert np.max(np.abs(run["f_T"] - ref["f_T"])) <= 1e-4
+    assert np.max(np.abs(run["f_r"] - ref["f_r"])) <= 1e-4
+
+
+# ----------------------------------------------------------------------------- CSV
+
+
+@pytest.fixture(scope="module")
+def short_run():
+    return simulate(load_preset("paper"), duration=0.5)
+
+
+def read_csv(path):
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    return rows[0], rows[1:]
+
+
+def test_csv_round_trip_has_contract_columns_and_full_precision(tmp_path, short_run):
+    run = short_run
+    path = run.to_csv(tmp_path / "run.csv")
+    header, rows = read_csv(path)
+    assert set(CONTRACT) <= set(header)
+    assert len(header) == len(set(header))
+    assert not set(LOCAL) & set(header)  # the local station's columns only in guided runs
+    assert len(rows) == len(run) == round(0.5 / run.config.sim.dt)  # one row per step
+    assert all(len(r) == len(header) for r in rows)
+    idx = {c: i for i, c in enumerate(header)}
+    phases = [r[idx["phase"]] for r in rows]
+    assert set(phases) <= {"a", "b", "c"}
+    assert phases == list(run.phases)
+    for c in header:
+        if c == "phase":
+            continue
+        values = np.array([float(r[idx[c]]) for r in rows])
+        np.testing.assert_array_equal(values, run[c], err_msg=c)  # bit-exact floats
+
+
+def test_guided_csv_carries_local_station_columns(tmp_path):
+    run = simulate(load_preset("guided"), duration=0.05)
+    header, rows = read_csv(run.to_csv(tmp_path / "guided.csv"))
+    assert set(CONTRACT) | set(LOCAL) <= set(header)
+    f_l = np.array([float(r[header.index("f_l")]) for r in rows])
+    np.testing.assert_array_equal(f_l, run["f_l"])
+
+
+@pytest.mark.parametrize("preset", ["paper", "guided", "deformable"])
+def test_preset_written_beside_csv_reproduces_run_bit_for_bit(tmp_path, preset):
+    run = simulate(load_preset(preset), duration=0.3)
+    path = run.to_csv(tmp_path / "out.csv")
+    toml_path = path.with_suffix(".toml")
+    assert toml_path.is_file()
+    again = simulate(load_preset(toml_path))
+    assert_runs_identical(run, again)
+
+
+def test_to_csv_into_missing_folder_raises_and_leaves_no_file(tmp_path, short_run):
+    target = tmp_path / "missing" / "run.csv"
+    with pytest.raises(ValueError, match="missing"):
+        short_run.to_csv(target)
+    assert not (tmp_path / "missing").exists()
+    assert list(tmp_path.iterdir()) == []
+
+
+class _DyingFile:
+    """A text file that writes part of what it is given and then fails (disk full)."""
+
+    def __init__(self, fh, hits):
+        self._fh, self._hits = fh, hits
+
+    def write(self, s):
+        self._hits.append(len(s))
+        self._fh.write(s[: max(1, len(s) // 2)])
+        self._fh.flush()
+        raise OSError(28, "No space left on device (injected)")
+
+    def writelines(self, lines):
+        for s in lines:
+            self.write(s)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self._fh.close()
+        return False
+
+    def __iter__(self):
+        return iter(self._fh)
+
+    def __getattr__(self, name):
+        return getattr(self._fh, name)
+
+
+@pytest.mark.parametrize("existing", [False, True])
+def test_crash_while_writing_csv_leaves_no_partial_file(tmp_path, monkeypatch, short_run,
+                                                        existing):
+    target = tmp_path / "run.csv"
+    if existing:  # an earlier export must survive a failed overwrite intact
+        target.write_text("old,contents\n")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    hits: list[int] = []
+    real_fdopen, real_open, real_io_open = os.fdopen, builtins.open, io.open
+
+    def dying(opener):
+        def wrapped(file, mode="r", *args, **kwargs):
+            fh = opener(file, mode, *args, **kwargs)
+            inside = isinstance(file, int) or str(tmp_path) in str(file)
+            if inside and any(m in mode for m in "wxa"):
+                return _DyingFile(fh, hits)
+            return fh
+        return wrapped
+
+    monkeypatch.setattr(os, "fdopen", dying(real_fdopen))
+    monkeypatch.setattr(builtins, "open", dying(real_open))
+    monkeypatch.setattr(io, "open", dying(real_io_open))
+    with pytest.raises(OSError, match="injected"):
+        short_run.to_csv(target)
+    monkeypatch.undo()
+    assert hits, "the injected write failure was never reached"
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # no temporary left over
+    if existing:
+        assert target.read_text() == "old,contents\n"
+    else:
+        assert not target.exists()
+        assert not target.with_suffix(".toml").exists()
+
+
+# ----------------------------------------------------------------------------- divergence
+
+
+def test_diverging_configuration_stops_early_with_reason_and_finite_log():
+    cfg = load_preset("paper", overrides=["controller.K_d=[50, 50, 50]",
+                                          "device.tau_max=1000.0"])
+    n = round(1.0 / cfg.sim.dt)
+    run = simulate(cfg, duration=1.0)
+    assert run.diverged in set(DIVERGED.values()) - {""}
+    assert 0 < len(run) < n
+    assert run.meta["stopped_at"] == pytest.approx(run.t[-1])
+    for c in run.csv_columns():
+        assert np.all(np.isfinite(run[c])), c  # the log holds no NaN/inf
+    summary = run.summary()
+    assert summary["diverged"] == run.diverged
+    assert math.isfinite(summary["peak_tau"])
+    # the engine refuses to go on, without crashing
+    eng = Engine(cfg)
+    done = eng.step(n)
+    assert done == len(run)
+    assert eng.diverged == run.diverged
+    assert eng.step(10) == 0
+    assert eng.k == done
+
+
+def test_healthy_run_reports_no_divergence(short_run):
+    assert short_run.diverged == ""
+    assert "stopped_at" not in short_run.meta
+
+
+# ----------------------------------------------------------------------------- ring buffer
+
+
+def test_ring_buffer_smaller_than_run_keeps_last_rows_in_order():
+    cfg = load_preset("paper")
+    full = simulate(cfg, duration=0.4)
+    eng = Engine(cfg, capacity=100)
+    assert eng.step(250) == 250
+    rows = eng.rows()
+    assert rows.shape == (100, len(COLUMNS))
+    np.testing.assert_array_equal(rows[:, 0], full.t[150:250])
+    # go on across the wrap-around of the ring by an odd count
+    assert eng.step(137) == 137
+    run = eng.run()
+    assert len(run) == 100
+    assert run.meta["rows_dropped"] == 387 - 100
+    assert np.all(np.diff(run.t) > 0)
+    for c in COLUMNS:
+        np.testing.assert_array_equal(run[c], full[c][287:387], err_msg=c)
+    last = eng.rows(last=7)
+    np.testing.assert_array_equal(last[:, 0], full.t[380:387])
