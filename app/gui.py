@@ -20,12 +20,14 @@ import threading
 import time
 import traceback
 from collections import deque
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
+from viser import Icon
 
 from haptic_model.config import SURFACE_KINDS
 from haptic_model.presets import (
@@ -40,7 +42,6 @@ SPEEDS = {"0.1x": 0.1, "0.25x": 0.25, "0.5x": 0.5, "1x": 1.0, "2x": 2.0, "4x": 4
           "8x": 8.0, "as fast as possible": math.inf}
 PLOT_SECONDS = 8.0  # rolling window of the plots [s]
 PLOT_POINTS = 600  # points per plotted series (decimated)
-GUIDE_ORDER = 25.0  # reserved place of the "Guide" folder (later issue), after Run and Plots
 
 CSV_NAME = "haptic-lab-run.csv"
 HEADLESS_NAME = "haptic-lab-headless.csv"
@@ -190,6 +191,10 @@ def _notify(server, client, title: str, body: str, color: str = "red",
     return handles
 
 
+def _length(e: float) -> str:
+    return f"{e * 1e3:.3f} mm" if e >= 1e-3 else f"{e * 1e6:.3f} µm"
+
+
 def _decimate(n: int, points: int = PLOT_POINTS) -> slice:
     return slice(None, None, max(1, int(math.ceil(n / points))))
 
@@ -218,7 +223,6 @@ class LabGui:
         self._exports = ThreadPoolExecutor(max_workers=2, thread_name_prefix="haptic-lab-export")
         self._status_text = ""
         self._playing_shown = None
-        self._t0 = 0.0
         gui = self.server.gui
         gui.configure_theme(control_width="large", show_share_button=False,
                             dark_mode=False, show_logo=False)
@@ -226,8 +230,7 @@ class LabGui:
         self._build_status(gui)
         self._build_run(gui)
         self._build_plots(gui)
-        # GUIDE_ORDER: the "Guide" folder (person-driven local station) of a later issue goes
-        # here, between the plots and the presets.
+        self._build_guide(gui)
         self._build_preset(gui)
         for title, expanded, params in FOLDERS:
             with gui.add_folder(title, expand_by_default=expanded):
@@ -245,11 +248,14 @@ class LabGui:
 
     def _build_run(self, gui) -> None:
         with gui.add_folder("Run"):
-            self.play_button = gui.add_button("⏸ Pause", hint="play / pause the simulation")
+            self.play_button = gui.add_button("Pause", icon=Icon.PLAYER_PAUSE,
+                                              hint="play / pause the simulation")
             self.play_button.on_click(self._on_play)
-            step = gui.add_button("Step 1 ms", hint="pause and advance one control step")
+            step = gui.add_button("Step 1 ms", icon=Icon.PLAYER_TRACK_NEXT,
+                                  hint="pause and advance one control step")
             step.on_click(lambda _: self.sim.step_once(1))
-            reset = gui.add_button("Reset", hint="back to t = 0 (the log is cleared)")
+            reset = gui.add_button("Reset", icon=Icon.REFRESH,
+                                   hint="back to t = 0 (the log is cleared)")
             reset.on_click(lambda _: self.sim.reset())
             rearm = gui.add_button("Re-arm TBG", hint="restart the time base generator now")
             rearm.on_click(lambda _: self.sim.rearm())
@@ -263,7 +269,7 @@ class LabGui:
         band = {"label": "t_b window", "scale": "tb", "stroke": "rgba(255,150,0,0.35)",
                 "fill": "rgba(255,150,0,0.12)", "width": 0.5, "points": {"show": False}}
         scales = {"x": {"time": False}, "tb": {"auto": False, "range": (0.0, 1.0)}}
-        axes = ({}, {"scale": "y", "size": 55})
+        axes = ({"space": 40}, {"scale": "y", "size": 60, "space": 18})
         empty = np.zeros(2)
         t = np.array([0.0, 1e-3])
 
@@ -275,31 +281,40 @@ class LabGui:
                 (t, empty, empty, empty, empty),
                 ({"label": "t [s]"}, line("e_x", "#d62728"), line("e_y", "#2ca02c"),
                  line("e_z", "#1f77b4"), band),
-                title="Cartesian error e = x − x_d [m]", scales=scales, axes=axes, aspect=2.0)
+                title="Cartesian error e = x − x_d [µm]", scales=scales, axes=axes, aspect=2.0)
             self.plot_ef = gui.add_uplot(
                 (t, empty, empty),
                 ({"label": "t [s]"}, line("e_f", "#9467bd"), band),
-                title="force error e_f = f_r − f_d [N]", scales=scales, axes=axes, aspect=2.4)
+                title="force error e_f = f_r − f_d [mN]", scales=scales, axes=axes, aspect=2.4)
             self.plot_f = gui.add_uplot(
                 (t, empty, empty, empty),
-                ({"label": "t [s]"}, line("f_r", "#d62728"), line("f_d", "#2ca02c", 1.0), band),
+                ({"label": "t [s]"}, line("f_r", "#d62728"),
+                 dict(line("f_d", "#2ca02c", 1.5), dash=(5, 4)), band),
                 title="contact force f_r and desired f_d [N]", scales=scales, axes=axes,
                 aspect=2.4)
         self.plot_updates = 0
+
+    def _build_guide(self, gui) -> None:
+        """Place of the "Guide" folder (a person drives the local station with a draggable
+        handle, haptic_model.guide): a later issue. It belongs here, between the plots and
+        the presets; nothing is built yet."""
+        return None
 
     def _build_preset(self, gui) -> None:
         names = preset_names()
         initial = self.cfg.name if self.cfg.name in names else names[0]
         with gui.add_folder("Preset", expand_by_default=False):
             self.preset = gui.add_dropdown("preset", tuple(names), initial_value=initial)
-            load = gui.add_button("Load preset", hint="load the chosen preset and restart")
+            load = self.load_button = gui.add_button(
+                "Load preset", hint="load the chosen preset and restart")
             load.on_click(lambda ev: self._post(_Job("preset", client=ev.client,
                                                      payload=self.preset.value)))
             upload = gui.add_upload_button("Open preset file…", mime_type=".toml,text/plain",
                                            hint="load a .toml preset from your computer")
             upload.on_upload(lambda ev: self._post(_Job("preset_text", client=ev.client,
                                                         payload=upload.value)))
-            save = gui.add_button("Save preset", hint="download the current settings as .toml")
+            save = gui.add_button("Save preset", icon=Icon.DEVICE_FLOPPY,
+                                  hint="download the current settings as .toml")
             save.on_click(lambda ev: self._exports.submit(self._save_preset, ev.client))
 
     def _add_param(self, gui, p: Param) -> None:
@@ -357,7 +372,8 @@ class LabGui:
     def _build_export(self, gui) -> None:
         with gui.add_folder("Export"):
             self.span_md = gui.add_markdown("")
-            csv = gui.add_button("Download CSV", hint="the run since the last reset (+ .toml)")
+            csv = gui.add_button("Download CSV", icon=Icon.DOWNLOAD,
+                                 hint="the run since the last reset (+ .toml)")
             csv.on_click(lambda ev: self._exports.submit(self._download_csv, ev.client))
             headless = gui.add_button(
                 "Run headless and download",
@@ -561,25 +577,17 @@ class LabGui:
         t0, tb = self._tbg_t0(), self.cfg.tbg.t_b
         band = ((ts >= t0) & (ts <= t0 + tb)).astype(np.float64)
 
-        def col(name):
-            return np.nan_to_num(np.ascontiguousarray(w[name][sl]), nan=0.0)
+        def col(name, scale=1.0):
+            return np.nan_to_num(np.ascontiguousarray(w[name][sl]) * scale, nan=0.0)
 
-        self.plot_e.data = (ts, col("e_x"), col("e_y"), col("e_z"), band)
-        self.plot_ef.data = (ts, col("e_f"), band)
+        self.plot_e.data = (ts, col("e_x", 1e6), col("e_y", 1e6), col("e_z", 1e6), band)
+        self.plot_ef.data = (ts, col("e_f", 1e3), band)
         self.plot_f.data = (ts, col("f_r"), col("f_d"), band)
         self.plot_updates += 1
 
     def _tbg_t0(self) -> float:
         """Start t0 of the current TBG window [s]."""
-        st = self.sim.status()
-        if "t0" in st:
-            return float(st["t0"])
-        try:
-            from haptic_model.controllers import CS_T0
-
-            return float(self.sim.engine.cs[CS_T0])
-        except Exception:
-            return self._t0
+        return float(self.sim.status()["t0"])
 
     def update_status(self, st: dict, row: dict) -> None:
         """Status text and the play button label (called by the drawing loop at ~5 Hz)."""
@@ -593,7 +601,7 @@ class LabGui:
         ]
         if row and "f_r" in row and math.isfinite(row.get("f_r", math.nan)):
             e = math.sqrt(row["e_x"] ** 2 + row["e_y"] ** 2 + row["e_z"] ** 2)
-            lines.append(f"|e| = {e * 1000:.3f} mm · f_r = {row['f_r']:.3f} N · "
+            lines.append(f"|e| = {_length(e)} · f_r = {row['f_r']:.3f} N · "
                          f"f_d = {row['f_d']:.3f} N · α = {row['alpha']:.2f}")
         t0 = self._tbg_t0()
         lines.append(f"TBG: t0 = {t0:.3f} s, window until {t0 + self.cfg.tbg.t_b:.3f} s")
@@ -614,12 +622,14 @@ class LabGui:
             self._status_text = text
         playing = bool(st.get("playing"))
         if playing != self._playing_shown:
-            self.play_button.label = "⏸ Pause" if playing else "▶ Play"
+            self.play_button.label = "Pause" if playing else "Play"
+            self.play_button.icon = Icon.PLAYER_PAUSE if playing else Icon.PLAYER_PLAY
             self._playing_shown = playing
         a, b = st.get("span", (0.0, st["t"]))
-        cap = self.sim.engine.capacity * self.cfg.sim.dt
-        span = (f"The log holds **t = {a:.2f} … {b:.2f} s** ({int(round((b - a) / self.cfg.sim.dt))}"
-                f" rows; a ring buffer of the last {cap:g} s since the reset).")
+        cap = st["window"]
+        rows = int(round((b - a) / self.cfg.sim.dt))
+        span = (f"The log holds **t = {a:.2f} … {b:.2f} s** ({rows} rows; a ring buffer of "
+                f"the last {cap:g} s since the reset).")
         if span != getattr(self, "_span_text", ""):
             self.span_md.content = span
             self._span_text = span

@@ -32,6 +32,7 @@ C_XD = (40, 170, 60)
 C_LOCAL = (160, 60, 200)
 
 DEFORM_SIGMA = 0.012  # falloff radius of the displayed dent [m]
+ARROW_OFFSET = 0.005  # f_r and f_d are drawn this far either side of the stylus [m]
 
 
 @dataclass
@@ -128,10 +129,12 @@ class LabScene:
         self.options = DisplayOptions()
         self.frames = 0  # number of update() calls (the drawing loop's frame count)
         self.lock = threading.Lock()
-        server.initial_camera.position = (0.50, -0.42, 0.16)
-        server.initial_camera.look_at = (0.12, 0.0, -0.09)
-        self.scene.add_grid("/floor", width=0.6, height=0.6, cell_size=0.02,
-                            section_size=0.1, position=(0.1, 0.0, -0.207))
+        server.initial_camera.fov = math.radians(45.0)
+        server.initial_camera.near = 0.005
+        server.initial_camera.position = (0.56, -0.44, 0.14)
+        server.initial_camera.look_at = (0.12, 0.04, -0.10)
+        self.scene.add_grid("/floor", width=0.5, height=0.5, cell_size=0.02,
+                            section_size=0.1, position=(0.08, 0.0, -0.207))
         self.scene.add_frame("/phantom", show_axes=False)
         self.urdf = ViserUrdf(server, urdf_or_path=urdf_path(), root_node_name="/phantom")
         self.device = Phantom(cfg.device)
@@ -240,8 +243,9 @@ class LabScene:
         gn = float(np.linalg.norm(g))
         n = g / gn if gn > 1e-12 else np.array([0.0, 0.0, 1.0])
         s = 1.0 / max(opt.force_scale, 1e-9)  # metres per newton
-        self._set_arrow(self.arrow_fr, opt.show_fr, x, n * row["f_r"] * s)
-        self._set_arrow(self.arrow_fd, opt.show_fd, x + 0.004 * _tangent(n), n * row["f_d"] * s)
+        side = self._beside_link(q, x, n) * ARROW_OFFSET  # f_r, f_d drawn either side of it
+        self._set_arrow(self.arrow_fr, opt.show_fr, x + side, n * row["f_r"] * s)
+        self._set_arrow(self.arrow_fd, opt.show_fd, x - side, n * row["f_d"] * s)
         v = np.array([row["xdot"], row["ydot"], row["zdot"]])
         vt = v - (v @ n) * n
         vtn = float(np.linalg.norm(vt))
@@ -274,6 +278,18 @@ class LabScene:
                     np.column_stack([trail["x_d"], trail["y_d"], trail["z_d"]]), 300)
         self.trail.visible = opt.show_trail
         self.path.visible = opt.show_path
+
+    def _beside_link(self, q, x, n) -> np.ndarray:
+        """Unit tangent to the surface, perpendicular to the distal link (which runs from the
+        tip to the elbow): normal forces drawn off it along this are not hidden by the link."""
+        l1 = self.device.params.l1
+        elbow = np.array([math.cos(q[0]) * l1 * math.cos(q[1]),
+                          math.sin(q[0]) * l1 * math.cos(q[1]), l1 * math.sin(q[1])])
+        d = elbow - x
+        d_t = d - (d @ n) * n
+        side = np.cross(n, d_t)
+        norm = float(np.linalg.norm(side))
+        return side / norm if norm > 1e-9 else _tangent(n)
 
     @staticmethod
     def _set_arrow(handle, show: bool, origin: np.ndarray, vec: np.ndarray) -> None:

@@ -27,6 +27,7 @@ from collections import deque
 import numpy as np
 
 from haptic_model.config import LabConfig
+from haptic_model.controllers import CS_T0
 from haptic_model.simulation import COLUMNS, Engine, Run, pack_config, simulate
 
 BURST = 0.004  # wall seconds of simulated steps per burst at finite speed
@@ -151,6 +152,8 @@ class SimThread:
                 "speed": self._speed, "rtf": self._rtf, "lagging": self._lagging,
                 "diverged": eng.diverged, "error": self._error, "alive": self.alive,
                 "span": (max(0.0, eng.t - eng.capacity * eng.cfg.sim.dt), eng.t),
+                "window": eng.capacity * eng.cfg.sim.dt,
+                "t0": float(eng.cs[CS_T0]),
                 "busy": self._busy_time,
             }
 
