@@ -338,16 +338,19 @@ def passive_torque(dp, q1, q2, q3, w1, w2, w3):
         out1 -= dp[DP_FC] * math.tanh(w1 / veps)
         out2 -= dp[DP_FC + 1] * math.tanh(w2 / veps)
         out3 -= dp[DP_FC + 2] * math.tanh(w3 / veps)
-    qs = (q1, q2, q3)
-    ws = (w1, w2, w3)
-    stop = [0.0, 0.0, 0.0]
-    for i in range(3):
-        lo, hi = dp[DP_QLO + i], dp[DP_QHI + i]
-        if qs[i] > hi:
-            stop[i] = -ks * (qs[i] - hi) - bs * max(ws[i], 0.0)
-        elif qs[i] < lo:
-            stop[i] = -ks * (qs[i] - lo) - bs * min(ws[i], 0.0)
-    return out1 + stop[0], out2 + stop[1], out3 + stop[2]
+    return (out1 + _stop(q1, w1, dp[DP_QLO], dp[DP_QHI], ks, bs),
+            out2 + _stop(q2, w2, dp[DP_QLO + 1], dp[DP_QHI + 1], ks, bs),
+            out3 + _stop(q3, w3, dp[DP_QLO + 2], dp[DP_QHI + 2], ks, bs))
+
+
+@njit
+def _stop(q, w, lo, hi, ks, bs):
+    """Hard stop of one joint: a spring beyond the limit, a damper while moving further out."""
+    if q > hi:
+        return -ks * (q - hi) - bs * max(w, 0.0)
+    if q < lo:
+        return -ks * (q - lo) - bs * min(w, 0.0)
+    return 0.0
 
 
 @njit

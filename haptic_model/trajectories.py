@@ -191,11 +191,9 @@ def desired(tp, table, ext, t):
         xi, dxi = xi_quintic(s, 0.0, T)
     else:  # linear interpolation of the recording
         xi, dxi = s / T, 1.0 / T
-    out = [0.0, 0.0, 0.0, 0.0]
-    for j in range(4):
-        a = table[i, TB_X + j]
-        out[j] = a + (table[i + 1, TB_X + j] - a) * xi
-    vx = (table[i + 1, TB_X] - table[i, TB_X]) * dxi
-    vy = (table[i + 1, TB_Y] - table[i, TB_Y]) * dxi
-    vz = (table[i + 1, TB_Z] - table[i, TB_Z]) * dxi
-    return out[0], out[1], out[2], vx, vy, vz, out[3]
+    dx = table[i + 1, TB_X] - table[i, TB_X]
+    dy = table[i + 1, TB_Y] - table[i, TB_Y]
+    dz = table[i + 1, TB_Z] - table[i, TB_Z]
+    df = table[i + 1, TB_F] - table[i, TB_F]
+    return (table[i, TB_X] + dx * xi, table[i, TB_Y] + dy * xi, table[i, TB_Z] + dz * xi,
+            dx * dxi, dy * dxi, dz * dxi, table[i, TB_F] + df * xi)
