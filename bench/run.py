@@ -30,8 +30,11 @@ import numpy as np  # noqa: E402
 from haptic_model import load_preset, simulate  # noqa: E402
 from haptic_model.simulation import NCOL, Engine  # noqa: E402
 
-# the mesh variant: the sphere preset's sphere, as an icosphere mesh (same centre and radius),
-# so the projected circle lies on it
+# the mesh variants: the same task on a mesh instead of the analytic surface.
+# box: the paper preset's path on the top face of a box mesh at the plane's height (z = -0.10);
+# icosphere: the sphere preset's sphere as a mesh (same centre and radius).
+BOX_OVERRIDES = ['surface.kind="mesh"', 'surface.mesh_primitive="box"',
+                 "surface.center=[0.16, 0.0, -0.18]", "surface.mesh_scale=0.08"]
 MESH_OVERRIDES = ['surface.kind="mesh"', 'surface.mesh_primitive="icosphere"',
                   "surface.center=[0.16, 0.0, -0.16]", "surface.mesh_scale=0.06"]
 
@@ -133,24 +136,31 @@ def bench_steps(tab: Table, repeats: int, n: int) -> None:
         ("free motion (free-motion)", "free-motion", []),
         ("plane contact (paper)", "paper", []),
         ("sphere (sphere)", "sphere", []),
+        ("mesh box (paper path, kind=mesh)", "paper", BOX_OVERRIDES),
         ("mesh icosphere (sphere + kind=mesh)", "sphere", MESH_OVERRIDES),
         ("guided, two devices (guided)", "guided", []),
     ]
     cost = {}
     for label, preset, ov in cases:
+        key = preset if not ov else ("mesh" if ov is BOX_OVERRIDES else "mesh_sphere")
         try:
             cfg = load_preset(preset, overrides=ov)
             c, cpu = step_cost(cfg, n, repeats)
-            cost[preset if not ov else "mesh"] = (c, cpu)
+            cost[key] = (c, cpu)
             tab.add(f"us per control step: {label}", c * 1e6, "us", note=f"{n} steps",
                     fmt="{:.2f}", cpu=cpu * 1e6)
         except Exception as exc:  # the mesh kind may not exist yet: say so and go on
             tab.add(f"us per control step: {label}", "error", "", note=short_error(exc))
     if "mesh" in cost and "paper" in cost:
-        tab.add("ratio mesh / plane per step", cost["mesh"][0] / cost["paper"][0], "x",
-                ("<=", 2.0), fmt="{:.2f}", cpu=cost["mesh"][1] / cost["paper"][1])
+        tab.add("ratio mesh / plane per step (same path)", cost["mesh"][0] / cost["paper"][0],
+                "x", ("<=", 2.0), fmt="{:.2f}", cpu=cost["mesh"][1] / cost["paper"][1])
     else:
         tab.add("ratio mesh / plane per step", None, "x", ("<=", 2.0), note="mesh row failed")
+    if "mesh_sphere" in cost and "sphere" in cost:
+        tab.add("ratio icosphere mesh / analytic sphere per step",
+                cost["mesh_sphere"][0] / cost["sphere"][0], "x", fmt="{:.2f}",
+                cpu=cost["mesh_sphere"][1] / cost["sphere"][1],
+                note="each on_surface step projects X_d: 12 more surface calls")
     return cost
 
 

@@ -571,17 +571,21 @@ class Engine:
 
     def rows(self, last: int | None = None) -> np.ndarray:
         """Logged rows in time order (the whole ring, or the ``last`` n), as a copy."""
+        return self._rows(last, copy=True)
+
+    def _rows(self, last: int | None, copy: bool) -> np.ndarray:
         k, cap = self.k, self.capacity
         n = min(k, cap) if last is None else min(k, cap, last)
         lo, hi = (k - n) % cap, k % cap
         if lo < hi or n == 0:
-            return self.log[lo:lo + n].copy()
+            view = self.log[lo:lo + n]
+            return view.copy() if copy else view
         return np.concatenate([self.log[lo:], self.log[:hi]])
 
     def run(self, last: int | None = None) -> Run:
         """The logged span as a :class:`Run` (what Download CSV exports)."""
-        data = self.rows(last)
-        by_col = np.ascontiguousarray(data.T)
+        data = self._rows(last, copy=False)
+        by_col = np.ascontiguousarray(data.T)  # one copy, column-major: the Run's own
         cols = {name: by_col[i] for i, name in enumerate(COLUMNS)}
         meta = {"span": (float(data[0, 0]), float(data[-1, 0])) if len(data) else (0.0, 0.0),
                 "rows_dropped": max(0, self.k - self.capacity)}
