@@ -295,10 +295,11 @@ class LabGui:
         self.plot_updates = 0
 
     def _build_guide(self, gui) -> None:
-        """Place of the "Guide" folder (a person drives the local station with a draggable
-        handle, haptic_model.guide): a later issue. It belongs here, between the plots and
-        the presets; nothing is built yet."""
-        return None
+        """The "Guide" folder (a person drives the local station with a draggable handle,
+        haptic_model.guide), between the plots and the presets: :mod:`app.guide`."""
+        from app.guide import LabGuide
+
+        self.guide = LabGuide(self, gui)
 
     def _build_preset(self, gui) -> None:
         names = preset_names()
@@ -416,8 +417,8 @@ class LabGui:
                 if self._closing:
                     return
                 job = self._queue.popleft()
-                if job.kind == "param" and any(
-                        j.kind == "param" and j.handle is job.handle for j in self._queue):
+                if job.kind in ("param", "call") and job.handle is not None and any(
+                        j.kind == job.kind and j.handle is job.handle for j in self._queue):
                     continue  # a newer update of the same control is waiting
                 self._busy = True
             try:
@@ -425,6 +426,8 @@ class LabGui:
                     self._apply_param(job)
                 elif job.kind in ("preset", "preset_text"):
                     self._apply_preset(job)
+                elif job.kind == "call":  # a job of the Guide folder (app.guide)
+                    job.payload(job)
             except Exception:  # never let the worker die
                 self.last_error = traceback.format_exc(limit=3)
             finally:
@@ -445,6 +448,7 @@ class LabGui:
         self.accepted += 1
         self.latencies.append(time.perf_counter() - job.posted)
         self._scene_follow(old, new)
+        self.guide.config_changed(old, new)
 
     def _refuse(self, p: Param, h, client, exc: Exception) -> None:
         msg = str(exc) if isinstance(exc, ValueError) else f"{type(exc).__name__}: {exc}"
@@ -470,6 +474,7 @@ class LabGui:
         self.accepted += 1
         self._sync_controls()
         self._scene_follow(old, cfg, force=True)
+        self.guide.config_replaced()
         _notify(self.server, job.client, "Preset loaded",
                 f"{cfg.name}: {cfg.description}", color="blue", seconds=4.0)
 
@@ -639,4 +644,5 @@ class LabGui:
             self._closing = True
             self._cv.notify_all()
         self._worker.join(1.0)
+        self.guide.close()
         self._exports.shutdown(wait=False, cancel_futures=True)

@@ -2,9 +2,9 @@
 
 One :class:`Lab` is shared by every tab that connects: a viser server (scene and GUI are
 server-global), the background :class:`~app.simthread.SimThread` that owns stepping and pacing,
-the 3-D view (:mod:`app.scene`), the control panel (:mod:`app.gui`) and a drawing thread that
-reads the simulation's latest row and log window at 30 Hz (plots at 10 Hz, status at 5 Hz) and
-never steps the engine.
+the 3-D view (:mod:`app.scene`), the control panel (:mod:`app.gui`, with the Guide folder of
+:mod:`app.guide`) and a drawing thread that reads the simulation's latest row and log window at
+30 Hz (plots at 10 Hz, status at 5 Hz) and never steps the engine.
 
 The lab binds 127.0.0.1 unless another host is asked for, opens no share tunnel, and says
 which URL it really serves: viser moves to the next free port when the asked one is taken.
@@ -153,10 +153,15 @@ class Lab:
         need_window = opt.show_trail or (opt.show_path and not self.scene._path_static)
         trail = sim.window(opt.trail_seconds) if need_window else None
         self.scene.update(row, trail)
+        guide = self.gui.guide
+        guide.draw(row, k)
         if k % PLOT_EVERY == 0:
-            self.gui.update_plots(sim.window(self._plot_seconds))
+            w = sim.window(self._plot_seconds)
+            self.gui.update_plots(w)
+            guide.update_plots(w)
         if k % STATUS_EVERY == 0:
             self.gui.update_status(sim.status(), row)
+            guide.update_status(row)
 
     # ------------------------------------------------------------------ stopping
     def close(self, timeout: float = 1.0) -> bool:
