@@ -135,7 +135,7 @@ class LabScene:
         server.initial_camera.look_at = (0.12, 0.04, -0.10)
         self.scene.add_grid("/floor", width=0.5, height=0.5, cell_size=0.02,
                             section_size=0.1, position=(0.08, 0.0, -0.207))
-        self.scene.add_frame("/phantom", show_axes=False)
+        self.phantom_frame = self.scene.add_frame("/phantom", show_axes=False)
         self.urdf = ViserUrdf(server, urdf_or_path=urdf_path(), root_node_name="/phantom")
         self.device = Phantom(cfg.device)
         # forces, markers, lines

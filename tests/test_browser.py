@@ -8,10 +8,12 @@ the new values, watches the plots update, downloads the CSV of the run and saves
 from __future__ import annotations
 
 import csv
+import os
 import shutil
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from app.server import Lab
@@ -203,8 +205,34 @@ def test_screenshot_shows_device_and_surface(page, lab, tmp_path):
     assert page.locator("canvas").first.is_visible()
     shot = tmp_path / "lab.png"
     page.screenshot(path=str(shot))
-    DOCS_SHOT.parent.mkdir(exist_ok=True)
-    shutil.copyfile(shot, DOCS_SHOT)
+    if os.environ.get("HAPTIC_LAB_UPDATE_DOCS"):  # refresh the README's picture on request
+        DOCS_SHOT.parent.mkdir(exist_ok=True)
+        shutil.copyfile(shot, DOCS_SHOT)
     assert shot.stat().st_size > 50_000  # a rendered scene, not a blank page
     assert lab.scene.frames > 0 and lab.draw_error == ""
     assert lab.scene.surface_handle.visible and len(lab.scene.base_vertices) > 100
+    # the device and the surface are really in the picture: hiding either changes many pixels
+    lab.sim.pause()
+    page.wait_for_timeout(800)
+    still = tmp_path / "still.png"
+    page.screenshot(path=str(still))
+    for handle in (lab.scene.phantom_frame, lab.scene.surface_handle):
+        handle.visible = False
+        page.wait_for_timeout(1200)
+        hidden = tmp_path / "hidden.png"
+        page.screenshot(path=str(hidden))
+        handle.visible = True
+        changed = _changed_fraction(still, hidden)
+        assert changed > 0.01, f"hiding {handle.name} changed only {changed:.2%} of the pixels"
+    lab.sim.play()
+
+
+def _changed_fraction(a: Path, b: Path) -> float:
+    """Share of the 3-D view's pixels (left 70 % of the page) that differ between two shots."""
+    from PIL import Image
+
+    ia = np.asarray(Image.open(a).convert("RGB"), dtype=int)
+    ib = np.asarray(Image.open(b).convert("RGB"), dtype=int)
+    w = int(ia.shape[1] * 0.7)
+    diff = np.abs(ia[:, :w] - ib[:, :w]).sum(axis=2) > 30
+    return float(diff.mean())
