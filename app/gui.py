@@ -519,6 +519,15 @@ class LabGui:
         name = (self.cfg.name or "haptic-lab").replace("/", "_") + ".toml"
         self._send(client, name, text.encode("utf-8"))
 
+    def _send_run(self, client, run, name: str) -> None:
+        """Send a run as two downloads: the CSV and the preset .toml that reproduces it."""
+        with tempfile.TemporaryDirectory(prefix="haptic-lab-") as tmp:
+            path = run.to_csv(Path(tmp) / name)
+            csv_bytes = path.read_bytes()
+            toml_bytes = path.with_suffix(".toml").read_bytes()
+        self._send(client, name, csv_bytes)
+        self._send(client, Path(name).with_suffix(".toml").name, toml_bytes)
+
     def _download_csv(self, client) -> None:
         note = _notify(self.server, client, "Preparing CSV…", "writing the run since the reset",
                        color="blue", seconds=None, loading=True)
@@ -526,12 +535,7 @@ class LabGui:
             run = self.sim.run_since_reset()
             if len(run) == 0:
                 raise ValueError("nothing to export yet: the run has no rows (press Play)")
-            with tempfile.TemporaryDirectory(prefix="haptic-lab-") as tmp:
-                path = run.to_csv(Path(tmp) / CSV_NAME)
-                csv_bytes = path.read_bytes()
-                toml_bytes = path.with_suffix(".toml").read_bytes()
-            self._send(client, CSV_NAME, csv_bytes)
-            self._send(client, Path(CSV_NAME).with_suffix(".toml").name, toml_bytes)
+            self._send_run(client, run, CSV_NAME)
             a, b = run.meta.get("span", (0.0, 0.0))
             dropped = run.meta.get("rows_dropped", 0)
             extra = f"; the first {dropped} rows fell out of the ring buffer" if dropped else ""
@@ -555,12 +559,7 @@ class LabGui:
             t = time.perf_counter()
             run = simulate(cfg, duration=cfg.sim.duration)
             wall = time.perf_counter() - t
-            with tempfile.TemporaryDirectory(prefix="haptic-lab-") as tmp:
-                path = run.to_csv(Path(tmp) / HEADLESS_NAME)
-                csv_bytes = path.read_bytes()
-                toml_bytes = path.with_suffix(".toml").read_bytes()
-            self._send(client, HEADLESS_NAME, csv_bytes)
-            self._send(client, Path(HEADLESS_NAME).with_suffix(".toml").name, toml_bytes)
+            self._send_run(client, run, HEADLESS_NAME)
             tail = f" — DIVERGED: {run.diverged}" if run.diverged else ""
             _notify(self.server, client, "Headless run ready",
                     f"{len(run)} rows, {cfg.sim.duration:g} s simulated in {wall:.2f} s{tail}",
