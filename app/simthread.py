@@ -141,7 +141,8 @@ class SimThread:
         end = time.perf_counter() + timeout
         while self._pending and time.perf_counter() < end:
             time.sleep(0.001)
-        return not self._pending
+        with self._lock:  # a command is popped before it is applied, both under the lock
+            return not self._pending
 
     # ------------------------------------------------------------------ reading
     def status(self) -> dict:

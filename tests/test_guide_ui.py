@@ -411,8 +411,10 @@ def test_dragging_the_handle_in_chromium_moves_the_local_stylus_and_the_remote_f
             page.locator("label", has_text="Guide mode").first.wait_for()
             page.mouse.click(*page.evaluate(CENTER_OF, ["label", "Guide mode"]))
             wait_for(lambda: g.active, what="guide mode on from the page")
+            # the new configuration reaches the simulation thread at its next control step
+            wait_for(lambda: lab.sim.config.trajectory.kind == "external",
+                     what="the sim to take the external reference")
             t_on = lab.sim.status()["t"]
-            assert lab.sim.config.trajectory.kind == "external"
             # a known camera: 30 cm in front of the handle, a little above, z up
             h0 = np.array(g.handle.position, float)
             cam = client.camera
