@@ -12,7 +12,9 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
+from pathlib import Path
 
 
 def _fmt(v) -> str:
@@ -26,6 +28,9 @@ def cmd_run(args) -> int:
     from haptic_model.simulation import simulate
 
     cfg = load_preset(args.preset, overrides=args.set)
+    if args.csv and not Path(args.csv).resolve().parent.is_dir():
+        raise ValueError(f"--csv {args.csv!r}: folder {str(Path(args.csv).parent)!r} does not "
+                         "exist")
     run = simulate(cfg, duration=args.duration)
     s = run.summary()
     print(f"preset {cfg.name!r}: {len(run)} control steps, {run.t[-1] + cfg.sim.dt:.3f} s "
@@ -34,8 +39,12 @@ def cmd_run(args) -> int:
           f"delta = {cfg.tbg.delta}")
     print(f"  |e(t0)|                 = {s['e_t0']:.3e} m")
     ratio = s["e_tb"] / s["e_tb_predicted"] if s["e_tb_predicted"] > 0 else float("nan")
-    print(f"  |e(t0 + t_b)|           = {s['e_tb']:.3e} m   (TBG prediction "
-          f"{s['e_tb_predicted']:.3e} m, ratio {ratio:.2f})")
+    if math.isnan(s["e_tb"]):
+        print(f"  |e(t0 + t_b)|           = (the run ended before t0 + t_b; TBG prediction "
+              f"{s['e_tb_predicted']:.3e} m)")
+    else:
+        print(f"  |e(t0 + t_b)|           = {s['e_tb']:.3e} m   (TBG prediction "
+              f"{s['e_tb_predicted']:.3e} m, ratio {ratio:.2f})")
     print(f"  max |e| after t_b+{s['settle']} s = {s['max_e_after']:.3e} m")
     print(f"  max |e_f| after t_b+{s['settle']} s (in contact) = {s['max_ef_after']:.3e} N")
     print(f"  peak |tau|              = {s['peak_tau']:.3f} N m")

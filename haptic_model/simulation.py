@@ -402,7 +402,8 @@ def run_summary(run: Run, settle: float = 0.5) -> dict:
     if cfg.controller.rearm_on_contact and np.any(mode > 0) and mode[0] == 0:
         t0 = float(t[np.argmax(mode > 0)])
     i0 = int(np.searchsorted(t, t0))
-    ib = min(int(np.searchsorted(t, t0 + t_b)), len(t) - 1)
+    ib = int(np.searchsorted(t, t0 + t_b - 1e-9))
+    reached = ib < len(t)  # the run lasted beyond t0 + t_b
     after = t >= t0 + t_b + settle
     e0 = float(e[i0]) if len(e) else math.nan
     contact_after = after & (run["mode"] > 0)
@@ -410,7 +411,7 @@ def run_summary(run: Run, settle: float = 0.5) -> dict:
         "t0": t0,
         "t_b": t_b,
         "e_t0": e0,
-        "e_tb": float(e[ib]) if len(e) else math.nan,
+        "e_tb": float(e[ib]) if reached else math.nan,
         "e_tb_predicted": cfg.tbg.prediction(e0),
         "max_e_after": float(np.max(e[after])) if np.any(after) else math.nan,
         "max_ef_after": float(np.max(np.abs(run["e_f"][contact_after])))
