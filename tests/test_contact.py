@@ -419,3 +419,23 @@ def test_reference_numpy_plant_agrees_with_compiled_contact(dev, obj):
         assert f_r == pytest.approx(fr_ref, rel=1e-9, abs=1e-12)
         assert f_T == pytest.approx(ft_ref, rel=1e-9, abs=1e-12)
         np.testing.assert_allclose(qdd, qdd_ref, rtol=1e-9, atol=1e-9 * np.abs(qdd_ref).max())
+
+
+def test_impact_deformation_is_bounded_by_the_objects_energy():
+    """Phase c on impact: in contact phi obeys m phi'' + b phi' + k phi = 0, whose energy
+    1/2 phi'^2 + 1/2 (k/m) phi^2 never rises, so the penetration after touching at speed v0 is
+    at most v0 sqrt(m / k) (the undamped bound), however hard the controller pushes."""
+    from haptic_model import load_preset, simulate
+
+    run = simulate(load_preset("deformable"), duration=2.0)
+    phi, phid, phase = run["phi"], run["phidot"], run["phase"]
+    touch = int(np.argmax(phi <= 1e-6))  # first sample in the contact band
+    assert touch > 0 and phase[touch - 1] == 0
+    # speed at the touch: phi' just before contact (the free-flight side of the crossing)
+    v0 = float(-phid[touch - 1])
+    assert v0 > 0.0
+    obj = run.config.object
+    bound = v0 * np.sqrt(obj.m / obj.k)
+    depth = float(-phi[touch:touch + 500].min())
+    assert np.any(phase[touch:touch + 500] == 2)  # it does deform (phase c) ...
+    assert 0.0 < depth <= 1.02 * bound + 1e-6  # ... but no deeper than the energy allows
