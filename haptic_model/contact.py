@@ -201,11 +201,12 @@ def constrained_dynamics_t(dp, op, t, T, w1, w2, w3, t1, t2, t3, x, y, z, surf):
     W1, W2, W3 = jp1 - k1, jp2 - k2, jp3 - k3
     b1, b2, b3 = minv_apply(m11, m22, m23, m33, e1, e2, e3)
     u1, u2, u3 = minv_apply(m11, m22, m23, m33, W1, W2, W3)
-    d0m = minv_apply(m11, m22, m23, m33, jp1, jp2, jp3)
-    d0 = jp1 * d0m[0] + jp2 * d0m[1] + jp3 * d0m[2]
     dW = jp1 * u1 + jp2 * u2 + jp3 * u3
-    if dW < 0.2 * d0:  # friction so large the contact would jam (Painleve): bound it
-        dW = 0.2 * d0
+    if mu != 0.0:  # without friction W = J_phi and dW is J_phi M^-1 J_phi^T > 0
+        d0m = minv_apply(m11, m22, m23, m33, jp1, jp2, jp3)
+        d0 = jp1 * d0m[0] + jp2 * d0m[1] + jp3 * d0m[2]
+        if dW < 0.2 * d0:  # friction so large the contact would jam (Painleve): bound it
+            dW = 0.2 * d0
     rhs = -(op[OP_B] * phid + op[OP_K] * phi) / op[OP_M] - jpdqd
     lam = (rhs - (jp1 * b1 + jp2 * b2 + jp3 * b3)) / dW
     if lam <= 0.0:  # unilateral: the stylus leaves the surface

@@ -289,13 +289,19 @@ def mass4(dp, q2, q3):
 
 
 @njit
-def coriolis_qd_t(dp, T, w1, w2, w3):
-    """C(q, qd) qd of eq. (1), C from the Christoffel symbols of M (C32 = -K/2 cos(q2-q3) qd2)."""
+def christoffel_terms(dp, T):
+    """(dM11/dq2, dM11/dq3, K/2 cos(q2 - q3)): every Christoffel symbol of M is one of them."""
     _, _, c2, s2, c3, s3 = T
     K = dp[DP_K]
-    a2 = -4.0 * dp[DP_A2] * s2 * c2 - K * s2 * s3  # dM11/dq2
-    a3 = -4.0 * dp[DP_A3] * s3 * c3 + K * c2 * c3  # dM11/dq3
-    p = 0.5 * K * (c2 * c3 + s2 * s3)  # K/2 cos(q2 - q3)
+    return (-4.0 * dp[DP_A2] * s2 * c2 - K * s2 * s3,
+            -4.0 * dp[DP_A3] * s3 * c3 + K * c2 * c3,
+            0.5 * K * (c2 * c3 + s2 * s3))
+
+
+@njit
+def coriolis_qd_t(dp, T, w1, w2, w3):
+    """C(q, qd) qd of eq. (1), C from the Christoffel symbols of M (C32 = -K/2 cos(q2-q3) qd2)."""
+    a2, a3, p = christoffel_terms(dp, T)
     return (a2 * w1 * w2 + a3 * w1 * w3,
             -0.5 * a2 * w1 * w1 + p * w3 * w3,
             -0.5 * a3 * w1 * w1 - p * w2 * w2)
@@ -439,12 +445,7 @@ class Phantom:
     def coriolis(self, q, qd) -> np.ndarray:
         """C(q, qd) from the Christoffel symbols of M, shape (3, 3); C @ qd is the torque."""
         q, qd = np.asarray(q, float), np.asarray(qd, float)
-        dp = self.dp
-        K = dp[DP_K]
-        q2, q3 = q[1], q[2]
-        a2 = -2.0 * dp[DP_A2] * math.sin(2 * q2) - K * math.sin(q2) * math.sin(q3)
-        a3 = -2.0 * dp[DP_A3] * math.sin(2 * q3) + K * math.cos(q2) * math.cos(q3)
-        p = 0.5 * K * math.cos(q2 - q3)
+        a2, a3, p = christoffel_terms(self.dp, trig(q[0], q[1], q[2]))
         w1, w2, w3 = qd
         return np.array([
             [0.5 * (a2 * w2 + a3 * w3), 0.5 * a2 * w1, 0.5 * a3 * w1],

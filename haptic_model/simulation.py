@@ -38,10 +38,8 @@ from .device import (
     DP_L1,
     DP_L2,
     Phantom,
-    fk,
     fk_t,
-    gravity3,
-    jacobian9,
+    gravity3_t,
     jacobian9_t,
     mass4_t,
     minv_apply,
@@ -154,29 +152,29 @@ def desired_on_surface(kind, sp, grid, tp, table, ext, t):
 
 
 @njit
-def hand_torque(dp, op, hp, kind, sp, grid, tp, table, ext, t, q1, q2, q3, w1, w2, w3):
-    """The local operator: an impedance on the trajectory plus a pressing force along -n."""
+def hand_torque(dp, hp, kind, sp, grid, tp, table, ext, t, T, x, y, z, J, vx, vy, vz):
+    """The local operator: an impedance on the trajectory plus a pressing force along -n.
+
+    ``T`` is trig(q), x the tip, J the Jacobian and v the tip velocity of the local station.
+    """
     if tp[TP_ONS] == 1.0:
         xh, yh, zh, vxh, vyh, vzh, fh = desired_on_surface(kind, sp, grid, tp, table, ext, t)
     else:
         xh, yh, zh, vxh, vyh, vzh, fh = desired(tp, table, ext, t)
-    x, y, z = fk(dp, q1, q2, q3)
-    J = jacobian9(dp, q1, q2, q3)
-    vx, vy, vz = tip_velocity(J, w1, w2, w3)
     s = surface_eval(kind, sp, grid, x, y, z)
     gn = math.sqrt(s[1] * s[1] + s[2] * s[2] + s[3] * s[3])
     kh, bh = hp[HP_KH], hp[HP_BH]
     Fx = kh * (xh - x) + bh * (vxh - vx) - fh * s[1] / gn
     Fy = kh * (yh - y) + bh * (vyh - vy) - fh * s[2] / gn
     Fz = kh * (zh - z) + bh * (vzh - vz) - fh * s[3] / gn
-    _, g2, g3 = gravity3(dp, q2, q3)  # the operator carries the device's weight
+    _, g2, g3 = gravity3_t(dp, T)  # the operator carries the device's weight
     return (J[0] * Fx + J[3] * Fy + J[6] * Fz,
             J[1] * Fx + J[4] * Fy + J[7] * Fz + g2,
             J[2] * Fx + J[5] * Fy + J[8] * Fz + g3)
 
 
 @njit
-def friction_substeps(dp, op, T, f_s, dt, nsub):
+def friction_substeps(dp, op, T, J, f_s, dt, nsub):
     """Sub-steps that keep the smoothed friction inside RK4's stability region.
 
     Below ``slip_velocity`` the friction of eq. (13) acts as a damper mu f_r / v_s on the tip;
@@ -186,7 +184,6 @@ def friction_substeps(dp, op, T, f_s, dt, nsub):
     mu = op[OP_MU]
     if mu == 0.0 or f_s <= 0.0:
         return nsub
-    J = jacobian9_t(dp, T)
     m11, m22, m23, m33 = mass4_t(dp, T)
     tr = 0.0
     for i in range(3):  # trace of J M^-1 J^T: row i of J through M^-1
@@ -219,16 +216,18 @@ def run_loop(n, dt, nsub, dp, dph, kind, sp, grid, op, cp, tp, table, ext,
         if guided:
             l1, l2, l3 = st[ST_QL], st[ST_QL + 1], st[ST_QL + 2]
             v1, v2, v3 = st[ST_WL], st[ST_WL + 1], st[ST_WL + 2]
-            ht1, ht2, ht3 = hand_torque(dpl, opl, hp, kindl, spl, gridl, tp, table, ext, t,
-                                        l1, l2, l3, v1, v2, v3)
+            Tl = trig(l1, l2, l3)
+            xl, yl, zl = fk_t(dpl, Tl)
+            Jl = jacobian9_t(dpl, Tl)
+            vxl, vyl, vzl = tip_velocity(Jl, v1, v2, v3)
+            ht1, ht2, ht3 = hand_torque(dpl, hp, kindl, spl, gridl, tp, table, ext, t, Tl,
+                                        xl, yl, zl, Jl, vxl, vyl, vzl)
             f_est = max(st[ST_FL], tp[TP_F1] + abs(tp[TP_F2]))  # sensor or the hand's press
-            nsl = friction_substeps(dpl, opl, trig(l1, l2, l3), f_est, dt, nsub)
+            nsl = friction_substeps(dpl, opl, Tl, Jl, f_est, dt, nsub)
             nl = rk4_hold(dpl, opl, kindl, spl, gridl, t, dt / nsl, nsl, l1, l2, l3, v1, v2, v3,
                           ht1, ht2, ht3)
-            xl, yl, zl = fk(dpl, l1, l2, l3)
-            Jl = jacobian9(dpl, l1, l2, l3)
             log[row, 34], log[row, 35], log[row, 36] = xl, yl, zl
-            log[row, 37], log[row, 38], log[row, 39] = tip_velocity(Jl, v1, v2, v3)
+            log[row, 37], log[row, 38], log[row, 39] = vxl, vyl, vzl
             log[row, 40] = nl[6]
             st[ST_FL] = nl[6]
             for j in range(3):
@@ -261,7 +260,7 @@ def run_loop(n, dt, nsub, dp, dph, kind, sp, grid, op, cp, tp, table, ext,
             cp, op, dph, cs, t, dt, q1, q2, q3, w1, w2, w3, x, y, z, vx, vy, vz,
             xd, yd, zd, vxd, vyd, vzd, fd, st[ST_FS], surf, surf_d)
         # integrate; nq[6:9] is the contact at t with the new torque (the log's f_r(t))
-        ns = friction_substeps(dp, op, T, max(st[ST_FS], fd), dt, nsub)  # sensor or demand
+        ns = friction_substeps(dp, op, T, J, max(st[ST_FS], fd), dt, nsub)  # sensor or demand
         nq = rk4_hold(dp, op, kind, sp, grid, t, dt / ns, ns, q1, q2, q3, w1, w2, w3,
                       tau1, tau2, tau3)
         # force sensor for the next step: contact force just before the next torque update
@@ -502,7 +501,7 @@ class Engine:
 
     def __init__(self, cfg: LabConfig, capacity: int | None = None):
         self.capacity = int(capacity or round(cfg.sim.duration / cfg.sim.dt) + 1)
-        self.log = np.full((self.capacity, NCOL), np.nan)
+        self.log = np.empty((self.capacity, NCOL))  # reset() fills it with NaN
         self.interrupt = np.zeros(1, np.int64)
         self.ext = external_home(cfg)
         self.configure(cfg)
