@@ -15,14 +15,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from labtools import ARGS, CHROMIUM, wait_for
 
 from app.server import Lab
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(180)]
 
-CHROMIUM = "/usr/bin/chromium"
-ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-        "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 CONTRACT = ("t", "q1", "q2", "q3", "x", "y", "z", "x_d", "y_d", "z_d", "e_x", "e_y", "e_z",
             "f_r", "f_d", "e_f", "phi", "phase", "alpha", "tau1", "tau2", "tau3")
 DOCS_SHOT = Path(__file__).resolve().parents[1] / "docs" / "screenshot.png"
@@ -97,14 +95,6 @@ def type_into(page, text: str, value: str) -> None:
 def param(lab, key):
     return next(h for p, h in lab.gui.params if p.key == key)
 
-
-def wait_for(cond, timeout=10.0, what="condition"):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return
-        time.sleep(0.02)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 def test_sliders_are_found_by_label_and_reach_the_sim(page, lab):

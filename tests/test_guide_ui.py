@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from labtools import ARGS, CHROMIUM, wait_for
 
 from app.server import Lab
 from haptic_model.presets import load_preset
@@ -28,14 +29,6 @@ PLANE_Z = -0.10  # the paper preset's plane
 ABOVE = PLANE_Z + 0.008  # the handle's height when lifted [m]
 SPOT = np.array([0.15, 0.02])  # where the handle comes down [m]
 
-
-def wait_for(cond, timeout=10.0, what="condition"):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return
-        time.sleep(0.01)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 def scripted(s: float, p0: np.ndarray) -> np.ndarray:
@@ -327,9 +320,6 @@ def test_guide_mode_off_returns_to_the_presets_own_trajectory(lab):
 
 # ----------------------------------------------------------------------------- a real browser
 
-CHROMIUM = "/usr/bin/chromium"
-ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-        "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 CENTER_OF = """([selector, text]) => {
   const el = [...document.querySelectorAll(selector)].find(e => e.textContent.trim() === text);
   if (!el) return null;

@@ -1,0 +1,20 @@
+"""Shared by the tests that drive the live lab: Debian's Chromium and a polling wait."""
+
+from __future__ import annotations
+
+import time
+
+CHROMIUM = "/usr/bin/chromium"
+# as root, in a closed network: no sandbox, no GPU, no background connections
+ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+        "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+def wait_for(cond, timeout=10.0, what="condition"):
+    """Poll ``cond`` until it holds; AssertionError naming ``what`` after ``timeout`` s."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"timed out waiting for {what}")
