@@ -25,6 +25,11 @@ for p in (str(HERE), str(ROOT)):
     if p not in sys.path:
         sys.path.insert(0, p)
 
+# the kernels are single-threaded and the matrices tiny: BLAS threads would only spin and
+# count in the process's CPU time (set before numpy loads; a user's own setting wins)
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 import numpy as np  # noqa: E402
 
 from haptic_model import load_preset, simulate  # noqa: E402
@@ -283,8 +288,21 @@ def mujoco_step_cost(n: int, repeats: int, integrator: str | None = None):
     return wall / n, cpu / n
 
 
-def bench_real_time(tab: Table, cost: dict, repeats: int, n: int) -> None:
-    """Real-time factor per preset and the ratio engine / MuJoCo mj_step per control step."""
+def scenario_cost(preset: str, repeats: int) -> tuple[float, float, float]:
+    """Median (wall, CPU) seconds per control step over the preset's whole run (its
+    ``sim.duration``: approach, contact and sliding, as a user runs it), and the RK4
+    sub-steps per control step the run needed (both stations)."""
+    cfg = load_preset(preset)
+    n = int(round(cfg.sim.duration / cfg.sim.dt))
+    wall, cpu = step_cost(cfg, n, repeats)
+    eng = Engine(cfg, capacity=n)
+    eng.step(n)
+    return wall, cpu, eng.substeps_done / n
+
+
+def bench_real_time(tab: Table, repeats: int, n: int) -> None:
+    """Real-time factor of each preset's whole run and the ratio engine / MuJoCo mj_step per
+    control step."""
     targets = {"paper": 1000.0, "texture": 300.0, "guided": 300.0}
     mj = mujoco_step_cost(n, repeats)
     if mj is None:
@@ -313,16 +331,19 @@ def bench_real_time(tab: Table, cost: dict, repeats: int, n: int) -> None:
             cpu=rk[1] * 1e6,
         )
     for preset, bound in targets.items():
-        if preset not in cost:
-            tab.add(f"{preset}: real-time factor", None, "x", note="its step row failed")
+        try:
+            wall, cpu, subs = scenario_cost(preset, repeats)
+        except Exception as exc:
+            tab.add(f"{preset}: real-time factor", "error", "x", note=short_error(exc))
             continue
-        wall, cpu = cost[preset]
-        dt = load_preset(preset).sim.dt
+        cfg = load_preset(preset)
+        dt = cfg.sim.dt
         tab.add(
-            f"{preset}: real-time factor (compiled loop)",
+            f"{preset}: real-time factor (compiled loop, whole run)",
             dt / wall,
             "x",
             (">=", bound),
+            f"{cfg.sim.duration:g} s; {subs:.2f} RK4 sub-steps per control step",
             fmt="{:.0f}",
             cpu=dt / cpu,
         )
@@ -561,7 +582,7 @@ def main(argv=None) -> int:
     bench_cli(tab, 3 if args.quick else 5)
     cost = bench_steps(tab, rep, 2000 if args.quick else 5000)
     for fn in (
-        lambda: bench_real_time(tab, cost, rep, 2000 if args.quick else 5000),
+        lambda: bench_real_time(tab, rep, 2000 if args.quick else 5000),
         lambda: bench_memory(tab),
         lambda: bench_reference(tab, engine, 0.5 if args.quick else 1.0),
         lambda: bench_numpy(tab, rep, cost.get("free-motion")),

@@ -245,25 +245,72 @@ def constrained_dynamics_t(dp, op, t, T, w1, w2, w3, t1, t2, t3, x, y, z, surf):
     """:func:`constrained_dynamics` with the joint angles given as ``trig(q)``.
 
     With ``model = "compliant"`` the contact is the Kelvin-Voigt object of
-    :func:`compliant_response` instead of the multiplier of eq. (15) (same returned tuple).
+    :func:`compliant_force` instead of the multiplier of eq. (15) (same returned tuple).
+    The work is split in two: :func:`contact_terms` (everything that does not depend on the
+    torque) and :func:`rates_with` (the torque's part), so that a state is solved once for
+    several torques.
+    """
+    return rates_with(contact_terms(dp, op, t, T, w1, w2, w3, x, y, z, surf), t1, t2, t3)
+
+
+@njit
+def inverse_mass(m11, m22, m23, m33):
+    """M(q)^-1 for the block structure of M (joint 1 decoupled, a 2x2 block for joints 2-3):
+    ((M^-1)11, (M^-1)22, (M^-1)23, (M^-1)33)."""
+    det = m22 * m33 - m23 * m23
+    return 1.0 / m11, m33 / det, -m23 / det, m22 / det
+
+
+@njit
+def mi_apply(mi, v1, v2, v3):
+    """M^-1 v with M^-1 from :func:`inverse_mass`."""
+    return mi[0] * v1, mi[1] * v2 + mi[2] * v3, mi[2] * v2 + mi[3] * v3
+
+
+# what contact_terms says of the contact: none possible, the multiplier of eq. (15), or the
+# Kelvin-Voigt force of docs/model.md section 6 (which does not depend on the torque)
+CT_FREE, CT_MULTIPLIER, CT_FORCE = 0.0, 1.0, 2.0
+
+
+@njit
+def contact_terms(dp, op, t, T, w1, w2, w3, x, y, z, surf):
+    """The part of eqs. (1), (15) at one state (q, qd) that does not depend on the torque.
+
+    ``T`` is trig(q), ``x, y, z`` the tip and ``surf`` the 10-tuple of ``surface_eval``
+    there. Returns (M^-1, h1..3, kind, phi, phidot, J_phi 1..3, T/N, u1..3, d, rhs, N, s_T,
+    v1..3) with h = C qd + G (eq. 1; B0 qd and the stops are passive torques the caller adds
+    to tau) and, for the multiplier (kind CT_MULTIPLIER, eq. 15 with W^T = J_phi^T - mu N J^T
+    vt_hat): T/N the texture over the normaliser (eq. 14), u = M^-1 W^T, d = J_phi M^-1 W^T
+    (bounded below against jamming), rhs = -(b phidot + k phi) / m - J_phi' qd (eq. 6) and
+    s_T = mu |vt_hat| (f_T = s_T f_r, eq. 13); for the Kelvin-Voigt force (kind CT_FORCE)
+    u = M^-1 J^T F, N = f_n and s_T = |f_T|. v is the tip velocity J qd.
     """
     J = jacobian9_t(dp, T)
     vx, vy, vz = tip_velocity(J, w1, w2, w3)
     m11, m22, m23, m33 = mass4_t(dp, T)
+    mi = inverse_mass(m11, m22, m23, m33)
     c1, c2, c3 = coriolis_qd_t(dp, T, w1, w2, w3)
     _, g2, g3 = gravity3_t(dp, T)
-    # r = tau - h with h = C qd + G (B0 qd is a passive torque inside t1..t3)
-    r1, r2, r3 = t1 - c1, t2 - c2 - g2, t3 - c3 - g3
+    h1, h2, h3 = c1, c2 + g2, c3 + g3
     phi = surf[0]
     gx, gy, gz = surf[1], surf[2], surf[3]
     phid = gx * vx + gy * vy + gz * vz
-    a1, a2, a3 = minv_apply(m11, m22, m23, m33, r1, r2, r3)
     if op[OP_MODEL] == 1.0:  # the compliant (Kelvin-Voigt) object instead of eq. (15)
-        return compliant_response(
-            op, t, J, vx, vy, vz, m11, m22, m23, m33, a1, a2, a3, x, y, z, surf
+        Fx, Fy, Fz, f_n, f_T = compliant_force(op, t, x, y, z, vx, vy, vz, surf)
+        if f_n == 0.0:
+            return (mi, h1, h2, h3, CT_FREE, phi, phid, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                    1.0, 0.0, 1.0, 0.0, vx, vy, vz)  # fmt: skip
+        u1, u2, u3 = mi_apply(  # M^-1 J^T F
+            mi,
+            J[0] * Fx + J[3] * Fy + J[6] * Fz,
+            J[1] * Fx + J[4] * Fy + J[7] * Fz,
+            J[2] * Fx + J[5] * Fy + J[8] * Fz,
         )
+        return (mi, h1, h2, h3, CT_FORCE, phi, phid, 0.0, 0.0, 0.0, 0.0, u1, u2, u3,
+                1.0, 0.0, f_n, f_T, vx, vy, vz)  # fmt: skip
     if phi > op[OP_EPS]:
-        return a1, a2, a3, 0.0, 0.0, phi, phid
+        return (mi, h1, h2, h3, CT_FREE, phi, phid, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                1.0, 0.0, 1.0, 0.0, vx, vy, vz)  # fmt: skip
     gn = math.sqrt(gx * gx + gy * gy + gz * gz)
     # J_phi = grad(phi)^T J  (1 x 3)
     jp1 = gx * J[0] + gy * J[3] + gz * J[6]
@@ -282,43 +329,57 @@ def constrained_dynamics_t(dp, op, t, T, w1, w2, w3, t1, t2, t3, x, y, z, surf):
         + gz * az
     )
     # texture (eq. 14) as a pressing torque -J_phi^T / N * T, only while in contact
-    T = texture_value(op, t, x, y, z)
-    e1, e2, e3 = r1 - jp1 * T / N, r2 - jp2 * T / N, r3 - jp3 * T / N
+    tex_n = texture_value(op, t, x, y, z) / N
     # roughness (eq. 13, 13a): f_T = -mu f_r vt_hat, vt_hat the smoothed sliding direction
     mu = op[OP_MU]
-    nx, ny, nz = gx / gn, gy / gn, gz / gn
-    vn = vx * nx + vy * ny + vz * nz
-    tx, ty, tz = vx - vn * nx, vy - vn * ny, vz - vn * nz
-    vs = op[OP_VSLIP]
-    inv = 1.0 / math.sqrt(tx * tx + ty * ty + tz * tz + vs * vs)
-    tx, ty, tz = tx * inv, ty * inv, tz * inv
-    # contact generalised force W^T lambda, W^T = J_phi^T - mu N J^T vt_hat
-    k1 = mu * N * (J[0] * tx + J[3] * ty + J[6] * tz)
-    k2 = mu * N * (J[1] * tx + J[4] * ty + J[7] * tz)
-    k3 = mu * N * (J[2] * tx + J[5] * ty + J[8] * tz)
-    W1, W2, W3 = jp1 - k1, jp2 - k2, jp3 - k3
-    b1, b2, b3 = minv_apply(m11, m22, m23, m33, e1, e2, e3)
-    u1, u2, u3 = minv_apply(m11, m22, m23, m33, W1, W2, W3)
+    if mu != 0.0:
+        nx, ny, nz = gx / gn, gy / gn, gz / gn
+        vn = vx * nx + vy * ny + vz * nz
+        tx, ty, tz = vx - vn * nx, vy - vn * ny, vz - vn * nz
+        vs = op[OP_VSLIP]
+        inv = 1.0 / math.sqrt(tx * tx + ty * ty + tz * tz + vs * vs)
+        tx, ty, tz = tx * inv, ty * inv, tz * inv
+        # contact generalised force W^T lambda, W^T = J_phi^T - mu N J^T vt_hat
+        k1 = mu * N * (J[0] * tx + J[3] * ty + J[6] * tz)
+        k2 = mu * N * (J[1] * tx + J[4] * ty + J[7] * tz)
+        k3 = mu * N * (J[2] * tx + J[5] * ty + J[8] * tz)
+        s_T = mu * math.sqrt(tx * tx + ty * ty + tz * tz)
+    else:
+        k1, k2, k3, s_T = 0.0, 0.0, 0.0, 0.0
+    u1, u2, u3 = mi_apply(mi, jp1 - k1, jp2 - k2, jp3 - k3)
     dW = jp1 * u1 + jp2 * u2 + jp3 * u3
     if mu != 0.0:  # without friction W = J_phi and dW is J_phi M^-1 J_phi^T > 0
-        d0m = minv_apply(m11, m22, m23, m33, jp1, jp2, jp3)
+        d0m = mi_apply(mi, jp1, jp2, jp3)
         d0 = jp1 * d0m[0] + jp2 * d0m[1] + jp3 * d0m[2]
         if dW < 0.2 * d0:  # friction so large the contact would jam (Painleve): bound it
             dW = 0.2 * d0
     rhs = -(op[OP_B] * phid + op[OP_K] * phi) / op[OP_M] - jpdqd
-    lam = (rhs - (jp1 * b1 + jp2 * b2 + jp3 * b3)) / dW
+    return (mi, h1, h2, h3, CT_MULTIPLIER, phi, phid, jp1, jp2, jp3, tex_n, u1, u2, u3,
+            dW, rhs, N, s_T, vx, vy, vz)  # fmt: skip
+
+
+@njit
+def rates_with(ct, t1, t2, t3):
+    """Joint accelerations and contact force of eqs. (1), (15) for the torque t1..t3 (every
+    applied torque except contact) at a state whose :func:`contact_terms` are ``ct``:
+    (qdd1..3, f_r, f_T, phi, phidot), f_r = 0 when the contact is not active (lambda <= 0:
+    the unilateral cut)."""
+    mi = ct[0]
+    r1, r2, r3 = t1 - ct[1], t2 - ct[2], t3 - ct[3]
+    a1, a2, a3 = mi_apply(mi, r1, r2, r3)
+    kind, phi, phid = ct[4], ct[5], ct[6]
+    if kind == CT_FREE:
+        return a1, a2, a3, 0.0, 0.0, phi, phid
+    u1, u2, u3 = ct[11], ct[12], ct[13]
+    if kind == CT_FORCE:
+        return a1 + u1, a2 + u2, a3 + u3, ct[16], ct[17], phi, phid
+    jp1, jp2, jp3, tex_n = ct[7], ct[8], ct[9], ct[10]
+    b1, b2, b3 = mi_apply(mi, r1 - jp1 * tex_n, r2 - jp2 * tex_n, r3 - jp3 * tex_n)
+    lam = (ct[15] - (jp1 * b1 + jp2 * b2 + jp3 * b3)) / ct[14]
     if lam <= 0.0:  # unilateral: the stylus leaves the surface
         return a1, a2, a3, 0.0, 0.0, phi, phid
-    f_r = N * lam
-    return (
-        b1 + u1 * lam,
-        b2 + u2 * lam,
-        b3 + u3 * lam,
-        f_r,
-        mu * f_r * math.sqrt(tx * tx + ty * ty + tz * tz),
-        phi,
-        phid,
-    )
+    f_r = ct[16] * lam
+    return b1 + u1 * lam, b2 + u2 * lam, b3 + u3 * lam, f_r, ct[17] * f_r, phi, phid
 
 
 @njit
@@ -357,26 +418,6 @@ def compliant_force(op, t, x, y, z, vx, vy, vz, surf):
         f_n,
         ft * math.sqrt(tx * tx + ty * ty + tz * tz),
     )
-
-
-@njit
-def compliant_response(op, t, J, vx, vy, vz, m11, m22, m23, m33, a1, a2, a3, x, y, z, surf):
-    """Joint accelerations of eq. (1) with the Kelvin-Voigt contact (docs/model.md §6).
-
-    qdd = M^-1 (tau - h) + M^-1 J^T F, F = f_n n + f_T of :func:`compliant_force`
-    (tau_r = J^T f_T as in eq. 13a); ``a`` is M^-1 (tau - h) and J the tip Jacobian
-    (row-major). Returns (qdd1..3, f_r = f_n, |f_T|, phi, phidot) like the constrained branch.
-    """
-    phi = surf[0]
-    phid = surf[1] * vx + surf[2] * vy + surf[3] * vz
-    Fx, Fy, Fz, f_n, f_T = compliant_force(op, t, x, y, z, vx, vy, vz, surf)
-    if f_n == 0.0:
-        return a1, a2, a3, 0.0, 0.0, phi, phid
-    c1 = J[0] * Fx + J[3] * Fy + J[6] * Fz  # J^T F
-    c2 = J[1] * Fx + J[4] * Fy + J[7] * Fz
-    c3 = J[2] * Fx + J[5] * Fy + J[8] * Fz
-    u1, u2, u3 = minv_apply(m11, m22, m23, m33, c1, c2, c3)
-    return a1 + u1, a2 + u2, a3 + u3, f_n, f_T, phi, phid
 
 
 @njit

@@ -28,6 +28,7 @@ from .loop import (
     HP_SIZE,
     ST_DIV,
     ST_K,
+    ST_NSUB,
     ST_Q,
     ST_QL,
     ST_SIZE,
@@ -219,6 +220,11 @@ class Engine:
         return self.k * self.cfg.sim.dt
 
     @property
+    def substeps_done(self) -> int:
+        """RK4 sub-steps done since the last reset, both stations (what the run cost)."""
+        return int(self.st[ST_NSUB])
+
+    @property
     def diverged(self) -> str:
         return DIVERGED[int(self.st[ST_DIV])]
 
@@ -242,7 +248,7 @@ class Engine:
         held = k - self.first_held()
         n = held if last is None else min(held, last)
         lo, hi = (k - n) % cap, k % cap
-        if lo < hi or n == 0:
+        if lo < hi or n == 0 or hi == 0:  # one contiguous span (hi == 0: it ends the ring)
             view = self.log[lo : lo + n]
             return view.copy() if copy else view
         return np.concatenate([self.log[lo:], self.log[:hi]])

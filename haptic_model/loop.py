@@ -67,7 +67,9 @@ from .contact import (
     OP_MU,
     OP_VSLIP,
     compliant_substeps,
-    constrained_dynamics_t,
+    contact_terms,
+    mi_apply,
+    rates_with,
 )
 from .controllers import CS_MODE, CS_T0
 from .device import (
@@ -76,8 +78,6 @@ from .device import (
     fk_t,
     gravity3_t,
     jacobian9_t,
-    mass4_t,
-    minv_apply,
     passive_torque,
     tip_velocity,
     trig,
@@ -88,9 +88,10 @@ from .sensors import sense_and_control
 from .surfaces import surface_eval
 from .trajectories import TP_F1, TP_F2, TP_ONS, desired
 
-# plant state ``st``: remote q, qd, force sensor; local q, qd, sensor; divergence; step index
-ST_Q, ST_W, ST_FS, ST_QL, ST_WL, ST_FL, ST_DIV, ST_K = 0, 3, 6, 7, 10, 13, 14, 15
-ST_SIZE = 16
+# plant state ``st``: remote q, qd, force sensor; local q, qd, sensor; divergence; step index;
+# RK4 sub-steps used so far, both stations (a diagnostic: what a run cost)
+ST_Q, ST_W, ST_FS, ST_QL, ST_WL, ST_FL, ST_DIV, ST_K, ST_NSUB = 0, 3, 6, 7, 10, 13, 14, 15, 16
+ST_SIZE = 17
 # guided exploration ``hp``: hand stiffness and damping, delay in steps, on, max joint speed
 HP_KH, HP_BH, HP_DELAY, HP_ON, HP_MAXW = 0, 1, 2, 3, 4
 HP_SIZE = 5
@@ -106,94 +107,145 @@ DIVERGED = {
 
 
 @njit
-def station_geometry(dp, kind, sp, grid, q1, q2, q3, w1, w2, w3):
-    """What every right-hand-side evaluation at one state (q, qd) shares, whatever the torque:
-    (trig(q), x, y, z, surface_eval at x, passive torque of friction and hard stops)."""
-    T = trig(q1, q2, q3)
-    x, y, z = fk_t(dp, T)
-    surf = surface_eval(kind, sp, grid, x, y, z)
-    p = passive_torque(dp, q1, q2, q3, w1, w2, w3)
-    return T, x, y, z, surf, p
+def station_geometry(dp, op, kind, sp, grid, t, q1, q2, q3, w1, w2, w3):
+    """What every right-hand-side evaluation at one state (q, qd) and time t shares, whatever
+    the torque: (trig(q), x, y, z, surface_eval at x, passive torque of friction and hard
+    stops, :func:`contact.contact_terms`)."""
+    return geometry_t(dp, op, kind, sp, grid, t, trig(q1, q2, q3), q1, q2, q3, w1, w2, w3)
 
 
 @njit
-def rates_at(dp, op, t, g, w1, w2, w3, t1, t2, t3):
+def geometry_t(dp, op, kind, sp, grid, t, T, q1, q2, q3, w1, w2, w3):
+    """:func:`station_geometry` with trig(q) given."""
+    x, y, z = fk_t(dp, T)
+    surf = surface_eval(kind, sp, grid, x, y, z)
+    p = passive_torque(dp, q1, q2, q3, w1, w2, w3)
+    ct = contact_terms(dp, op, t, T, w1, w2, w3, x, y, z, surf)
+    return T, x, y, z, surf, p, ct
+
+
+@njit
+def rates_at(g, t1, t2, t3):
     """:func:`device_rates` at a state whose :func:`station_geometry` ``g`` is known."""
-    T, x, y, z, surf, p = g
-    return constrained_dynamics_t(
-        dp, op, t, T, w1, w2, w3, t1 + p[0], t2 + p[1], t3 + p[2], x, y, z, surf
-    )
+    p = g[5]
+    return rates_with(g[6], t1 + p[0], t2 + p[1], t3 + p[2])
 
 
 @njit
 def device_rates(dp, op, kind, sp, grid, t, q1, q2, q3, w1, w2, w3, t1, t2, t3):
     """Right-hand side of the DAE for one station: (qdd1..3, f_r, f_T, phi, phidot)."""
-    g = station_geometry(dp, kind, sp, grid, q1, q2, q3, w1, w2, w3)
-    return rates_at(dp, op, t, g, w1, w2, w3, t1, t2, t3)
+    g = station_geometry(dp, op, kind, sp, grid, t, q1, q2, q3, w1, w2, w3)
+    return rates_at(g, t1, t2, t3)
+
+
+_R6, _R12, _R20, _R30, _R42, _R56, _R72 = (1.0 / n for n in (6, 12, 20, 30, 42, 56, 72))
 
 
 @njit
-def rk4_from(dp, op, kind, sp, grid, t, h, nsub, q1, q2, q3, w1, w2, w3, t1, t2, t3, a):
+def small_sincos(d):
+    """(sin d, cos d) by their Taylor series for |d| < 0.1, else by the library: the small
+    joint increments of one RK4 stage. The series stop where the remainder falls below half
+    an ulp: sin to d^9 (remainder < d^11 / 11! = 2.6e-19), cos to d^8 (< d^10 / 10! = 2.8e-17).
+    """
+    if abs(d) >= 0.1:
+        return math.sin(d), math.cos(d)
+    d2 = d * d  # Horner in d^2, multiplying by the reciprocal factorial ratios
+    s = 1.0 - d2 * _R72
+    s = 1.0 - d2 * _R42 * s
+    s = 1.0 - d2 * _R20 * s
+    s = d * (1.0 - d2 * _R6 * s)
+    c = 1.0 - d2 * _R56
+    c = 1.0 - d2 * _R30 * c
+    c = 1.0 - d2 * _R12 * c
+    c = 1.0 - d2 * 0.5 * c
+    return s, c
+
+
+@njit
+def trig_shift(T, d1, d2, d3):
+    """trig(q + d) from T = trig(q) by the angle-sum formulas (one RK4 stage's state)."""
+    s1, c1 = small_sincos(d1)
+    s2, c2 = small_sincos(d2)
+    s3, c3 = small_sincos(d3)
+    return (
+        T[0] * c1 - T[1] * s1,
+        T[1] * c1 + T[0] * s1,
+        T[2] * c2 - T[3] * s2,
+        T[3] * c2 + T[2] * s2,
+        T[4] * c3 - T[5] * s3,
+        T[5] * c3 + T[4] * s3,
+    )
+
+
+@njit
+def stage_rates(dp, op, kind, sp, grid, t, T0, q1, q2, q3, d1, d2, d3, w1, w2, w3, t1, t2, t3):
+    """The right-hand side at (q + d, w): one RK4 stage from a state of trig T0 = trig(q)."""
+    g = geometry_t(
+        dp, op, kind, sp, grid, t, trig_shift(T0, d1, d2, d3), q1 + d1, q2 + d2, q3 + d3, w1, w2, w3
+    )
+    return rates_at(g, t1, t2, t3)
+
+
+@njit
+def rk4_from(dp, op, kind, sp, grid, t, h, nsub, q1, q2, q3, w1, w2, w3, t1, t2, t3, a, T0):
     """``nsub`` classical RK4 steps of size h with tau held (zero-order hold), given the rates
-    ``a`` at (t, q, qd) (the first stage, which the caller has already evaluated)."""
+    ``a`` at (t, q, qd) (the first stage, which the caller has already evaluated) and
+    T0 = trig(q); each stage's trig comes from its sub-step's by :func:`trig_shift`."""
     for j in range(nsub):
         if j > 0:
-            a = device_rates(dp, op, kind, sp, grid, t, q1, q2, q3, w1, w2, w3, t1, t2, t3)
+            T0 = trig(q1, q2, q3)
+            g = geometry_t(dp, op, kind, sp, grid, t, T0, q1, q2, q3, w1, w2, w3)
+            a = rates_at(g, t1, t2, t3)
         hh = 0.5 * h
-        b = device_rates(
-            dp,
-            op,
-            kind,
-            sp,
-            grid,
-            t + hh,
-            q1 + hh * w1,
-            q2 + hh * w2,
-            q3 + hh * w3,
-            w1 + hh * a[0],
-            w2 + hh * a[1],
-            w3 + hh * a[2],
-            t1,
-            t2,
-            t3,
-        )
+        hw1, hw2, hw3 = hh * w1, hh * w2, hh * w3
         bw1, bw2, bw3 = w1 + hh * a[0], w2 + hh * a[1], w3 + hh * a[2]
-        c = device_rates(
-            dp,
-            op,
-            kind,
-            sp,
-            grid,
-            t + hh,
-            q1 + hh * bw1,
-            q2 + hh * bw2,
-            q3 + hh * bw3,
-            w1 + hh * b[0],
-            w2 + hh * b[1],
-            w3 + hh * b[2],
-            t1,
-            t2,
-            t3,
+        b = stage_rates(
+            dp, op, kind, sp, grid, t + hh, T0, q1, q2, q3, hw1, hw2, hw3, bw1, bw2, bw3, t1, t2, t3
         )
         cw1, cw2, cw3 = w1 + hh * b[0], w2 + hh * b[1], w3 + hh * b[2]
-        d = device_rates(
+        c = stage_rates(
+            dp,
+            op,
+            kind,
+            sp,
+            grid,
+            t + hh,
+            T0,
+            q1,
+            q2,
+            q3,
+            hh * bw1,
+            hh * bw2,
+            hh * bw3,
+            cw1,
+            cw2,
+            cw3,
+            t1,
+            t2,
+            t3,
+        )
+        dw1, dw2, dw3 = w1 + h * c[0], w2 + h * c[1], w3 + h * c[2]
+        d = stage_rates(
             dp,
             op,
             kind,
             sp,
             grid,
             t + h,
-            q1 + h * cw1,
-            q2 + h * cw2,
-            q3 + h * cw3,
-            w1 + h * c[0],
-            w2 + h * c[1],
-            w3 + h * c[2],
+            T0,
+            q1,
+            q2,
+            q3,
+            h * cw1,
+            h * cw2,
+            h * cw3,
+            dw1,
+            dw2,
+            dw3,
             t1,
             t2,
             t3,
         )
-        dw1, dw2, dw3 = w1 + h * c[0], w2 + h * c[1], w3 + h * c[2]
         s6 = h / 6.0
         q1 += s6 * (w1 + 2.0 * bw1 + 2.0 * cw1 + dw1)
         q2 += s6 * (w2 + 2.0 * bw2 + 2.0 * cw2 + dw2)
@@ -212,16 +264,17 @@ def rk4_hold(dp, op, kind, sp, grid, t, h, nsub, q1, q2, q3, w1, w2, w3, t1, t2,
     Returns the new (q, qd) and (f_r, f_T, phidot) at the start of the interval (the first
     RK4 stage), which is what the log reports for that instant.
     """
-    a = device_rates(dp, op, kind, sp, grid, t, q1, q2, q3, w1, w2, w3, t1, t2, t3)
-    n = rk4_from(dp, op, kind, sp, grid, t, h, nsub, q1, q2, q3, w1, w2, w3, t1, t2, t3, a)
+    g = station_geometry(dp, op, kind, sp, grid, t, q1, q2, q3, w1, w2, w3)
+    a = rates_at(g, t1, t2, t3)
+    n = rk4_from(dp, op, kind, sp, grid, t, h, nsub, q1, q2, q3, w1, w2, w3, t1, t2, t3, a, g[0])
     return n[0], n[1], n[2], n[3], n[4], n[5], a[3], a[4], a[6]
 
 
 @njit
-def tangential_velocity(dp, g, w1, w2, w3):
+def tangential_velocity(g):
     """The tip velocity's part in the surface's tangent plane at a state of geometry ``g``."""
-    T, surf = g[0], g[4]
-    vx, vy, vz = tip_velocity(jacobian9_t(dp, T), w1, w2, w3)
+    surf, ct = g[4], g[6]
+    vx, vy, vz = ct[18], ct[19], ct[20]
     gx, gy, gz = surf[1], surf[2], surf[3]
     vn = (vx * gx + vy * gy + vz * gz) / (gx * gx + gy * gy + gz * gz)
     return vx - vn * gx, vy - vn * gy, vz - vn * gz
@@ -241,29 +294,37 @@ def slowest_on_segment(ax, ay, az, bx, by, bz):
 
 
 @njit
-def stable_substeps(dp, op, T, f_r, v_t, in_band, dt, nsub):
+def inverse_tip_inertia_trace(J, mi):
+    """trace(J M^-1 J^T) [1/kg]: a bound of the tip's inverse inertia in every direction."""
+    tr = 0.0
+    for i in range(3):  # row i of J through M^-1
+        a1, a2, a3 = mi_apply(mi, J[3 * i], J[3 * i + 1], J[3 * i + 2])
+        tr += J[3 * i] * a1 + J[3 * i + 1] * a2 + J[3 * i + 2] * a3
+    return tr
+
+
+@njit
+def stable_substeps(dp, op, tr, mi, f_r, v_t, in_band, dt, nsub):
     """RK4 sub-steps per control period that keep the stiff parts of the plant resolved.
 
     * Roughness (eq. 13): the friction mu f_r v_t / sqrt(|v_t|^2 + v_s^2) is, as a function
       of the tip's tangential velocity, a damper of rate at most mu f_r / sqrt(|v_t|^2 + v_s^2)
       (across the sliding direction; mu f_r v_s^2 / (...)^(3/2) along it), stiffest at rest
       (mu f_r / v_s). Through the tip's inverse mass, bounded by trace(J M^-1 J^T), it is a
-      rate lambda_f; RK4 is stable to h lambda = 2.8, we ask h lambda_f <= 1. ``v_t`` is the
-      least tangential speed over the period, ``f_r`` the largest normal force expected.
+      rate lambda_f; RK4 is stable to h lambda = 2.8, we ask h lambda_f <= 1 (for accuracy:
+      the tangent plane's largest eigenvalue in place of the trace, ~0.65 of it on the
+      texture preset, moves the engine from 3e-11 to 2e-9 m of the stiff reference from
+      rest). ``v_t`` is the least tangential speed over the period, ``f_r`` the largest
+      normal force expected.
     * The object's normal dynamics (eq. 6) m phi'' + b phi' + k phi = 0 imposed in contact:
       roots of m s^2 + b s + k, asked h |s| <= 0.5 while in the contact band.
-    * A compliant object (docs/model.md §6): the tip's mass 1 / trace(J M^-1 J^T) on the
+    * A compliant object (docs/model.md §6): the tip's least mass 1 / trace(J M^-1 J^T) on the
       Kelvin-Voigt spring-damper, :func:`contact.compliant_substeps`, while in the band.
     * Coulomb joint friction Fc tanh(qd / v): at rest a damper Fc / v on M_ii, h rate <= 1.
 
-    Returns max(nsub, that count), at most 256.
+    ``tr`` is :func:`inverse_tip_inertia_trace` and ``mi`` M^-1 (:func:`contact.inverse_mass`)
+    at the state. Returns max(nsub, that count), at most 256.
     """
-    m11, m22, m23, m33 = mass4_t(dp, T)
-    J = jacobian9_t(dp, T)
-    tr = 0.0
-    for i in range(3):  # trace of J M^-1 J^T: row i of J through M^-1
-        a1, a2, a3 = minv_apply(m11, m22, m23, m33, J[3 * i], J[3 * i + 1], J[3 * i + 2])
-        tr += J[3 * i] * a1 + J[3 * i + 1] * a2 + J[3 * i + 2] * a3
     need = 0.0
     mu = op[OP_MU]
     if mu != 0.0 and f_r > 0.0 and in_band:
@@ -278,54 +339,81 @@ def stable_substeps(dp, op, T, f_r, v_t, in_band, dt, nsub):
         s_max = (b + math.sqrt(disc)) / (2.0 * m) if disc > 0.0 else math.sqrt(k / m)
         need = max(need, dt * s_max / 0.5)
     veps = dp[DP_VEPS]
-    det = m22 * m33 - m23 * m23
-    need = max(
+    need = max(  # (M^-1)_ii: m33 / det and m22 / det for joints 2 and 3
         need,
-        dt * dp[DP_FC] / veps / m11,
-        dt * dp[DP_FC + 1] / veps * m33 / det,
-        dt * dp[DP_FC + 2] / veps * m22 / det,
+        dt * dp[DP_FC] / veps * mi[0],
+        dt * dp[DP_FC + 1] / veps * mi[1],
+        dt * dp[DP_FC + 2] / veps * mi[3],
     )
     return min(max(nsub, int(math.ceil(need))), 256)
 
 
 @njit
 def integrate_station(
-    dp, op, kind, sp, grid, t, dt, nsub, nswitch, q1, q2, q3, w1, w2, w3, t1, t2, t3, g, f_est
+    dp,
+    op,
+    kind,
+    sp,
+    grid,
+    t,
+    dt,
+    nsub,
+    nswitch,
+    q1,
+    q2,
+    q3,
+    w1,
+    w2,
+    w3,
+    t1,
+    t2,
+    t3,
+    g,
+    f_est,
+    t_next,
 ):
     """One control period of one station with tau held: RK4 in as few sub-steps as the plant
     allows (:func:`stable_substeps`), checked after the step and redone finer when needed.
 
     ``g`` is the :func:`station_geometry` at the start state, ``f_est`` the normal force the
-    caller expects (sensor or demand). The period is redone from its start when the state
-    it ended in asks for more sub-steps than were used: the tangential speed fell lower, or
-    the normal force rose higher, than the start promised, or the contact set changed (touch,
-    lift-off: the right-hand side is discontinuous there), which gets ``nswitch`` sub-steps.
+    caller expects (sensor or demand), ``t_next`` the next control instant (the time of the
+    returned geometry: the next step's first stage uses it as it is). The period is redone
+    from its start when the state it ended in asks for more sub-steps than were used: the
+    tangential speed fell lower, or the normal force rose higher, than the start promised,
+    or the contact set changed (touch, lift-off: the right-hand side is discontinuous
+    there), which gets ``nswitch`` sub-steps.
     Returns (q, qd at t + dt, rates at the start, rates at t + dt under the same tau, the
-    geometry at t + dt, sub-steps used).
+    geometry at t + dt, RK4 sub-steps done, a redone period's included).
     """
-    a = rates_at(dp, op, t, g, w1, w2, w3, t1, t2, t3)
+    a = rates_at(g, t1, t2, t3)
     eps = op[OP_EPS]
     band0 = g[4][0] <= eps
     f0 = max(f_est, a[3])
-    ax, ay, az = tangential_velocity(dp, g, w1, w2, w3)
+    ax, ay, az = tangential_velocity(g)
     v0 = math.sqrt(ax * ax + ay * ay + az * az)
-    ns = stable_substeps(dp, op, g[0], f0, v0, band0, dt, nsub)
+    mi0 = g[6][0]
+    tr0 = inverse_tip_inertia_trace(jacobian9_t(dp, g[0]), mi0)
+    ns = stable_substeps(dp, op, tr0, mi0, f0, v0, band0, dt, nsub)
+    work = 0
     for attempt in range(2):
-        n = rk4_from(dp, op, kind, sp, grid, t, dt / ns, ns, q1, q2, q3, w1, w2, w3, t1, t2, t3, a)
-        g1 = station_geometry(dp, kind, sp, grid, n[0], n[1], n[2], n[3], n[4], n[5])
-        r1 = rates_at(dp, op, t + dt, g1, n[3], n[4], n[5], t1, t2, t3)
+        work += ns
+        n = rk4_from(
+            dp, op, kind, sp, grid, t, dt / ns, ns, q1, q2, q3, w1, w2, w3, t1, t2, t3, a, g[0]
+        )
+        g1 = station_geometry(dp, op, kind, sp, grid, t_next, n[0], n[1], n[2], n[3], n[4], n[5])
+        r1 = rates_at(g1, t1, t2, t3)
         if attempt == 1:
             break
-        bx, by, bz = tangential_velocity(dp, g1, n[3], n[4], n[5])
+        bx, by, bz = tangential_velocity(g1)
         v_low = slowest_on_segment(ax, ay, az, bx, by, bz)
         band = band0 or g1[4][0] <= eps
-        need = stable_substeps(dp, op, g[0], max(f0, r1[3]), v_low, band, dt, nsub)
+        need = stable_substeps(dp, op, tr0, mi0, max(f0, r1[3]), v_low, band, dt, nsub)
         if (a[3] > 0.0) != (r1[3] > 0.0):
             need = max(need, nswitch)
         if need <= ns:
             break
         ns = need
-    return n, a, r1, g1, ns
+    return n, a, r1, g1, work
 
 
 @njit
@@ -397,11 +485,14 @@ def run_loop(n, dt, nsub, remote, ref, local, state):
     dsteps = int(hp[HP_DELAY])
     wmax = hp[HP_MAXW]
     # geometry of the true state (each step's first RK4 stage), carried from step to step
+    t_start = int(st[ST_K]) * dt
     g = station_geometry(
         dp,
+        op,
         kind,
         sp,
         grid,
+        t_start,
         st[ST_Q],
         st[ST_Q + 1],
         st[ST_Q + 2],
@@ -411,9 +502,11 @@ def run_loop(n, dt, nsub, remote, ref, local, state):
     )
     gl = station_geometry(
         dpl,
+        opl,
         kindl,
         spl,
         gridl,
+        t_start,
         st[ST_QL],
         st[ST_QL + 1],
         st[ST_QL + 2],
@@ -439,7 +532,7 @@ def run_loop(n, dt, nsub, remote, ref, local, state):
                 dpl, hp, kindl, spl, gridl, tp, table, ext, t, Tl, xl, yl, zl, Jl, vxl, vyl, vzl
             )
             f_est = max(st[ST_FL], tp[TP_F1] + abs(tp[TP_F2]))  # sensor or the hand's press
-            nl, al, _, gl, _ = integrate_station(
+            nl, al, _, gl, nsl = integrate_station(
                 dpl,
                 opl,
                 kindl,
@@ -460,11 +553,13 @@ def run_loop(n, dt, nsub, remote, ref, local, state):
                 ht3,
                 gl,
                 f_est,
+                (k + 1) * dt,
             )
             log[row, L_XL], log[row, L_XL + 1], log[row, L_XL + 2] = xl, yl, zl
             log[row, L_VL], log[row, L_VL + 1], log[row, L_VL + 2] = vxl, vyl, vzl
             log[row, L_FL] = al[3]
             st[ST_FL] = al[3]
+            st[ST_NSUB] += nsl
             for j in range(3):
                 st[ST_QL + j] = nl[j]
                 st[ST_WL + j] = nl[3 + j]
@@ -487,11 +582,10 @@ def run_loop(n, dt, nsub, remote, ref, local, state):
         # ---- remote station: sensors and the law (haptic_model.sensors, .laws)
         q1, q2, q3 = st[ST_Q], st[ST_Q + 1], st[ST_Q + 2]
         w1, w2, w3 = st[ST_W], st[ST_W + 1], st[ST_W + 2]
-        T = trig(q1, q2, q3)
-        x, y, z = fk_t(dp, T)
+        # the true state's trig, tip and surface: the geometry g the last step ended in
+        T, x, y, z, surf = g[0], g[1], g[2], g[3], g[4]
         J = jacobian9_t(dp, T)
         vx, vy, vz = tip_velocity(J, w1, w2, w3)
-        surf = surface_eval(kind, sp, grid, x, y, z)
         surf_d = surface_eval(kind, sp, grid, xd, yd, zd)
         sc = sense_and_control(
             cp,
@@ -532,7 +626,7 @@ def run_loop(n, dt, nsub, remote, ref, local, state):
         # integrate; a is the contact at t with the new torque (the log's f_r(t)), rs the
         # force sensor for the next step: the contact force just before the next torque
         # update; g, the geometry at the new state, serves the next step's first stage
-        nq, a, rs, g, _ = integrate_station(
+        nq, a, rs, g, ns = integrate_station(
             dp,
             op,
             kind,
@@ -553,8 +647,10 @@ def run_loop(n, dt, nsub, remote, ref, local, state):
             tau3,
             g,
             max(st[ST_FS], fd),
+            (k + 1) * dt,
         )
         st[ST_FS] = rs[3]
+        st[ST_NSUB] += ns
         # ---- log
         log[row, L_T] = t
         log[row, L_Q], log[row, L_Q + 1], log[row, L_Q + 2] = q1, q2, q3

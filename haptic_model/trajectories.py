@@ -249,15 +249,13 @@ def desired(tp, table, ext, t):
         h, k, r, w = tp[TP_H], tp[TP_K], tp[TP_R], tp[TP_W]
         z1, z2, w2, w3 = tp[TP_Z1], tp[TP_Z2], tp[TP_W2], tp[TP_W3]
         cw, sw = math.cos(w * t), math.sin(w * t)
-        return (
-            h + r * cw,
-            k + r * sw,
-            z1 + z2 * math.sin(w2 * t),
-            -r * w * sw,
-            r * w * cw,
-            z2 * w2 * math.cos(w2 * t),
-            tp[TP_F1] + tp[TP_F2] * math.sin(w3 * t),
-        )
+        zd, vzd, fd = z1, 0.0, tp[TP_F1]
+        if z2 != 0.0:  # the height's oscillation (skipped when flat: two fewer sines a step)
+            zd += z2 * math.sin(w2 * t)
+            vzd = z2 * w2 * math.cos(w2 * t)
+        if tp[TP_F2] != 0.0:
+            fd += tp[TP_F2] * math.sin(w3 * t)
+        return h + r * cw, k + r * sw, zd, -r * w * sw, r * w * cw, vzd, fd
     if kind == 3.0:
         return ext[0], ext[1], ext[2], ext[3], ext[4], ext[5], ext[6]
     n = table.shape[0]

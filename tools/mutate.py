@@ -44,6 +44,7 @@ DEFAULT_TESTS = [
     "tests/test_engine.py",
     "tests/test_closed_loop.py",
     "tests/test_control.py",
+    "tests/test_step_kernels.py",
 ]
 DEFAULT_MARK = "not slow and not browser"
 
@@ -195,8 +196,8 @@ MUTANTS = [
     Mutant(
         "K2",
         "haptic_model/contact.py",
-        "lam = (rhs - (jp1 * b1 + jp2 * b2 + jp3 * b3)) / dW",
-        "lam = (rhs + (jp1 * b1 + jp2 * b2 + jp3 * b3)) / dW",
+        "lam = (ct[15] - (jp1 * b1 + jp2 * b2 + jp3 * b3)) / ct[14]",
+        "lam = (ct[15] + (jp1 * b1 + jp2 * b2 + jp3 * b3)) / ct[14]",
         "sign of J_phi M^-1 (tau - h) in eq. 9",
     ),
     Mutant(
@@ -205,6 +206,28 @@ MUTANTS = [
         "        + gx * ax\n        + gy * ay\n        + gz * az\n",
         "\n",
         "grad(phi) . J' qd dropped from J_phi' qd in eq. 9",
+    ),
+    # --- loop.py: the RK4 stages' trig from the sub-step's, the one solve for two torques
+    Mutant(
+        "L1",
+        "haptic_model/loop.py",
+        "        T[1] * c1 + T[0] * s1,",
+        "        T[1] * c1 - T[0] * s1,",
+        "sign in the angle-sum formula of sin(q1 + d1) of an RK4 stage",
+    ),
+    Mutant(
+        "L2",
+        "haptic_model/loop.py",
+        "    s = 1.0 - d2 * _R42 * s",
+        "    s = 1.0 - d2 * _R56 * s",
+        "wrong factorial ratio (d^7 term) in the small-increment sine",
+    ),
+    Mutant(
+        "L3",
+        "haptic_model/contact.py",
+        "    b1, b2, b3 = mi_apply(mi, r1 - jp1 * tex_n, r2 - jp2 * tex_n, r3 - jp3 * tex_n)",
+        "    b1, b2, b3 = mi_apply(mi, r1, r2, r3)",
+        "texture (eq. 14) dropped from the multiplier's torque",
     ),
 ]
 
