@@ -117,6 +117,43 @@ def parse_number(label: str, text: str) -> float:
     return v
 
 
+def format_vector(v) -> str:
+    """A vector parameter's value as its text box shows it: ``x, y, z`` (each as
+    :func:`format_value`)."""
+    return ", ".join(format_value(float(x) + 0.0) for x in v)  # + 0.0: no "-0"
+
+
+def parse_vector(label: str, text: str, n: int = 3) -> tuple[float, ...]:
+    """The ``n`` numbers typed in a vector parameter's text box, separated by commas (each
+    read as :func:`parse_number` reads one: ``1e-2, 0, 0`` is (0.01, 0, 0); enclosing
+    brackets are allowed); ValueError naming the parameter, the value and what is allowed
+    otherwise."""
+    raw = str(text)
+    shown = raw if len(raw) <= 60 else raw[:57] + "..."
+    allowed = f"{n} finite numbers separated by commas, e.g. 1e-2, 0, 0"
+    body = raw.strip()
+    if body[:1] + body[-1:] in ("()", "[]"):
+        body = body[1:-1]
+    parts = [c.strip() for c in body.split(",")]
+    names = list("xyz") if n == 3 else [f"#{i + 1}" for i in range(n)]
+    out = []
+    for k, c in enumerate(parts):
+        what = f"{names[k]} = {c[:20]!r}" if len(parts) == n else repr(c[:20])
+        try:
+            v = float(c)
+        except ValueError:
+            why = "nothing typed" if raw.strip() == "" else f"{what} is not a number"
+            raise ValueError(f"{label} = {shown!r} is not allowed ({why}): {allowed}") from None
+        if not math.isfinite(v):
+            raise ValueError(
+                f"{label} = {shown!r} is not allowed ({what} is not finite): {allowed}"
+            )
+        out.append(v)
+    if len(out) != n:
+        raise ValueError(f"{label} = {shown!r} is not allowed ({len(out)} numbers): {allowed}")
+    return tuple(out)
+
+
 def tbg_law(
     t: np.ndarray, t0: np.ndarray, e0: np.ndarray, t_b: float, alpha0: float, delta: float
 ) -> np.ndarray:
@@ -170,7 +207,7 @@ class Param:
     lo: float = 0.0
     hi: float = 1.0
     step: float = 0.01
-    kind: str = "slider"  # "slider", "dropdown", "vector3"
+    kind: str = "slider"  # "slider", "dropdown", "vector3" (a text box "x, y, z")
     options: tuple = ()
     hint: str | None = None
     rearm: bool = False
@@ -360,9 +397,6 @@ FOLDERS: list[tuple[str, bool, list[Param]]] = [
             Param(
                 "trajectory.initial_offset",
                 "initial offset [m]",
-                -0.05,
-                0.05,
-                0.001,
                 kind="vector3",
                 hint="start of the tip relative to X_d(0); used at Reset",
             ),
@@ -424,7 +458,7 @@ class LabGui:
         self._exports = ThreadPoolExecutor(max_workers=2, thread_name_prefix="haptic-lab-export")
         self._status_text = ""  # drawing loop only
         self._playing_shown = None  # drawing loop only
-        self.texts: dict[str, Any] = {}  # preset key -> its text box (slider parameters)
+        self.texts: dict[str, Any] = {}  # preset key -> its text box (sliders, vectors)
         self._typed = Debounce(TYPE_DELAY)
         self.e_log = True  # |e| plot on a log axis (the Plots folder's checkbox)
         self._e_range: tuple | None = None  # y range the |e| plot was given (drawing loop)
@@ -708,9 +742,27 @@ class LabGui:
             opts = tuple(p.options) if v in p.options else tuple(p.options) + (v,)
             h = gui.add_dropdown(p.label, opts, initial_value=v, hint=p.hint)
         elif p.kind == "vector3":
-            h = gui.add_vector3(
-                p.label, v, min=(p.lo,) * 3, max=(p.hi,) * 3, step=p.step, hint=p.hint
+            # one text box "x, y, z" read on the server (viser's own vector3 is three number
+            # boxes, which turn "1e-2" into 12 before the server sees it)
+            h = gui.add_text(
+                p.label,
+                format_vector(v),
+                hint=(p.hint + "; " if p.hint else "") + "type three numbers x, y, z "
+                "(e.g. 0.02, 0, 0 or 1e-2, 0, 0)",
             )
+            h.on_update(
+                lambda ev, p=p, h=h: (
+                    None
+                    if self._quiet.on
+                    else self._typed(
+                        p.key,
+                        lambda: self.post_call(lambda job, p=p: self._apply_text(job, p), h, ev),
+                    )
+                )
+            )
+            self.texts[p.key] = h
+            self.params.append((p, h))
+            return
         else:  # pragma: no cover
             raise ValueError(p.kind)
         h.on_update(
@@ -788,14 +840,23 @@ class LabGui:
             return
         self._apply_value(job, p, value, h)
 
+    @staticmethod
+    def _as_text(p: Param, v) -> str:
+        """``p``'s value ``v`` as its text box shows it."""
+        return format_vector(v) if p.kind == "vector3" else format_value(v)
+
     def _apply_text(self, job: Job, p: Param) -> None:
-        """Job: the number typed in ``p``'s text box (read with float(); refused with the
-        parameter's message otherwise, and the box shows the value in force again)."""
+        """Job: the number (a slider's box) or the numbers ``x, y, z`` (a vector's box) typed
+        in ``p``'s text box (read with float(); refused with the parameter's message
+        otherwise, and the box shows the value in force again)."""
         text = job.handle
         try:
-            value = parse_number(p.label, text.value)
+            if p.kind == "vector3":
+                value = parse_vector(p.label, text.value)
+            else:
+                value = parse_number(p.label, text.value)
         except ValueError as exc:
-            self.refuse(p.label, exc, job.client, text, format_value(p.value_of(self._cfg)))
+            self.refuse(p.label, exc, job.client, text, self._as_text(p, p.value_of(self._cfg)))
             return
         self._apply_value(job, p, value, text)
 
@@ -803,16 +864,16 @@ class LabGui:
         """Apply ``value`` of ``p`` (from control ``h``); refused: ``h`` goes back."""
         cfg = self._cfg
         shown = p.value_of(cfg)
+        is_text = p.key in self.texts and h is self.texts[p.key]
         if shown == (tuple(value) if p.kind == "vector3" else value):
-            if p.key in self.texts and h is self.texts[p.key]:
-                self.set_quietly(h, format_value(shown))
+            if is_text:
+                self.set_quietly(h, self._as_text(p, shown))
             return
         try:
             new = apply_overrides(cfg, [(p.key, p.put(value))])
             self.sim.set_config(new, rearm=p.rearm, reset=p.reset)
         except Exception as exc:  # ValueError from the presets/engine, anything else too
-            back = format_value(shown) if p.key in self.texts and h is self.texts[p.key] else shown
-            self.refuse(p.label, exc, job.client, h, back)
+            self.refuse(p.label, exc, job.client, h, self._as_text(p, shown) if is_text else shown)
             return
         self.note_accepted(job.posted)
         self.adopt(new)
@@ -833,6 +894,8 @@ class LabGui:
             text = self.texts.get(p.key)
             if text is not None and text.value != format_value(v):
                 self.set_quietly(text, format_value(v))
+        elif p.kind == "vector3" and h.value != format_vector(v):
+            self.set_quietly(h, format_vector(v))
 
     def _scene_follow(self, old, new, force: bool = False) -> None:
         """Rebuild what the scene draws from the config (surface mesh, planned path)."""
@@ -851,7 +914,7 @@ class LabGui:
         cfg = self._cfg
         for p, h in self.params:
             v = p.value_of(cfg)
-            if p.kind == "slider":
+            if p.kind in ("slider", "vector3"):
                 self._show_value(p, cfg)
                 continue
             if p.kind == "dropdown" and v not in h.options:
