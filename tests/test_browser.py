@@ -157,6 +157,73 @@ def test_typed_scientific_notation_is_the_number_it_is_or_refused(page, lab):
     lab.gui.last_error = ""
 
 
+# the first input of a labelled row, whatever its kind (a text box, or viser's number boxes)
+FOCUS_FIRST = (
+    "(text) => {"
+    + ROW
+    + """
+  const el = row(text).querySelector('input');
+  el.scrollIntoView({block: 'center'});
+  el.focus();
+  el.select();
+  return document.activeElement === el;
+}"""
+)
+FIRST_VALUE = (
+    "(text) => {"
+    + ROW
+    + """
+  const el = row(text)?.querySelector('input');
+  return el && el.offsetParent !== null ? el.value : null;
+}"""
+)
+# number boxes of the page that are not a slider's own (hidden) one
+NUMBER_BOXES = """() => [...document.querySelectorAll('input.mantine-NumberInput-input')]
+  .filter(e => !e.closest('.mantine-NumberInput-root').previousElementSibling
+    ?.classList.contains('mantine-Slider-root')).length"""
+NOTES = """() => [...document.querySelectorAll('.mantine-Notification-root')]
+  .map(n => n.textContent)"""
+
+
+def test_a_typed_offset_is_read_on_the_server_as_the_numbers_it_is(page, lab):
+    """A person types "1e-2, 0, 0" in the initial-offset box and presses Enter: the server
+    holds 0.01 m (viser's own number boxes made it 12); "abc" shows the error on the page and
+    the offset stays."""
+    label = "initial offset [m]"
+    offset = lambda: tuple(lab.sim.config.trajectory.initial_offset)  # noqa: E731
+    shown = lambda: page.evaluate(FIRST_VALUE, label)  # noqa: E731
+    page.get_by_text("Trajectory", exact=True).first.click()  # open its folder
+    wait_for(lambda: shown() is not None, what="the offset box to show")
+    try:
+        assert offset() == (0.02, 0.0, 0.0) and shown() == "0.02, 0, 0"
+        assert page.evaluate(FOCUS_FIRST, label)
+        page.keyboard.insert_text("1e-2, 0, 0")  # one input event (see type_into)
+        page.keyboard.press("Enter")
+        wait_for(lambda: offset() == (0.01, 0.0, 0.0), what="the offset 0.01 m on the server")
+        wait_for(lambda: shown() == "0.01, 0, 0", what="the box to show 0.01, 0, 0")
+        assert page.evaluate(NUMBER_BOXES) == 0  # none left that strips the "e"
+        refused = lab.gui.refused
+        assert page.evaluate(FOCUS_FIRST, label)
+        page.keyboard.insert_text("abc")
+        page.keyboard.press("Enter")
+        wait_for(lambda: lab.gui.refused == refused + 1, what="abc to be refused")
+        wait_for(
+            lambda: any(
+                "initial offset [m]" in n and "'abc' is not a number" in n and "3 finite" in n
+                for n in page.evaluate(NOTES)
+            ),
+            what="the error message on the page",
+        )
+        assert offset() == (0.01, 0.0, 0.0)
+        wait_for(lambda: shown() == "0.01, 0, 0", what="the box to show the offset again")
+        assert lab.sim.status()["playing"]
+    finally:
+        lab.gui.texts["trajectory.initial_offset"].value = "0.02, 0, 0"  # the preset's again
+        assert lab.gui.wait_idle(PATIENCE)
+        lab.gui.last_error = ""
+        page.get_by_text("Trajectory", exact=True).first.click()  # close the folder
+
+
 OVER = """() => {
   const over = document.querySelector('.uplot .u-over');
   over.scrollIntoView({block: 'center'});
