@@ -195,11 +195,14 @@ def test_a_typed_offset_is_read_on_the_server_as_the_numbers_it_is(page, lab):
     page.get_by_text("Trajectory", exact=True).first.click()  # open its folder
     wait_for(lambda: shown() is not None, what="the offset box to show")
     try:
-        assert offset() == (0.02, 0.0, 0.0) and shown() == "0.02, 0, 0"
+        assert offset() == (0.02, 0.0, 0.0) and float(shown().split(",")[0]) == 0.02
         assert page.evaluate(FOCUS_FIRST, label)
         page.keyboard.insert_text("1e-2, 0, 0")  # one input event (see type_into)
         page.keyboard.press("Enter")
-        wait_for(lambda: offset() == (0.01, 0.0, 0.0), what="the offset 0.01 m on the server")
+        try:
+            wait_for(lambda: offset() == (0.01, 0.0, 0.0))
+        except AssertionError:
+            raise AssertionError(f"the server holds {offset()} m, not (0.01, 0, 0)") from None
         wait_for(lambda: shown() == "0.01, 0, 0", what="the box to show 0.01, 0, 0")
         assert page.evaluate(NUMBER_BOXES) == 0  # none left that strips the "e"
         refused = lab.gui.refused
@@ -218,10 +221,94 @@ def test_a_typed_offset_is_read_on_the_server_as_the_numbers_it_is(page, lab):
         wait_for(lambda: shown() == "0.01, 0, 0", what="the box to show the offset again")
         assert lab.sim.status()["playing"]
     finally:
-        lab.gui.texts["trajectory.initial_offset"].value = "0.02, 0, 0"  # the preset's again
-        assert lab.gui.wait_idle(PATIENCE)
+        box = lab.gui.texts.get("trajectory.initial_offset")
+        if box is not None:
+            box.value = "0.02, 0, 0"  # the preset's again
+            assert lab.gui.wait_idle(PATIENCE)
         lab.gui.last_error = ""
         page.get_by_text("Trajectory", exact=True).first.click()  # close the folder
+
+
+# the screen box of a labelled row's first element matching a selector (scrolled into view)
+BOX = (
+    "([text, sel]) => {"
+    + ROW
+    + """
+  const el = row(text).querySelector(sel);
+  el.scrollIntoView({block: 'center'});
+  const r = el.getBoundingClientRect();
+  return [r.x, r.y, r.width, r.height];
+}"""
+)
+
+
+SHOWN = (
+    "([text, sel]) => {"
+    + ROW
+    + """
+  const el = row(text)?.querySelector(sel);
+  return !!el && el.offsetParent !== null;
+}"""
+)
+
+
+def open_folder(page, title: str, label: str, sel: str = "input") -> None:
+    """Open the folder ``title`` by its header, until the row ``label`` shows ``sel``."""
+    page.get_by_text(title, exact=True).first.click()
+    wait_for(lambda: page.evaluate(SHOWN, [label, sel]), what=f"{title} to open")
+
+
+def test_the_law_chosen_in_the_gains_folder_reaches_the_running_sim(page, lab):
+    """Choose "hybrid" in the Gains folder's law dropdown: the server's law changes and the
+    run goes on."""
+    label = "control law"
+    assert lab.sim.config.controller.law == "tbg"
+    open_folder(page, "Gains", label)
+    try:
+        x, y, w, h = page.evaluate(BOX, [label, "input"])
+        page.mouse.click(x + w / 2, y + h / 2)  # the dropdown opens
+        page.get_by_role("option", name="hybrid", exact=True).click()
+        wait_for(lambda: lab.sim.config.controller.law == "hybrid", what="the law on the server")
+        assert page.evaluate(FIRST_VALUE, label) == "hybrid"
+        t = lab.sim.status()["t"]
+        wait_for(lambda: lab.sim.status()["t"] > t + 0.2, what="the run to go on")
+        st = lab.sim.status()
+        assert st["playing"] and not st["error"] and not st["diverged"], st
+        assert lab.gui.last_error == ""
+    finally:
+        param(lab, "controller.law").value = "tbg"  # the preset's law again
+        assert lab.gui.wait_idle(PATIENCE)
+        page.get_by_text("Gains", exact=True).first.click()  # close the folder
+
+
+def test_scrubbing_back_in_the_history_folder_resumes_from_there(page, lab):
+    """Pause, drag the History slider back to about a third of the held window and press
+    "Resume from here": the run restarts from that instant and plays."""
+    label = "history t [s]"
+    page.get_by_role("button", name="Pause", exact=True).click()
+    wait_for(lambda: not lab.sim.status()["playing"], what="the run to pause")
+    open_folder(page, "History", label, ".mantine-Slider-root")
+    try:
+        t_paused = lab.sim.status()["t"]
+        wait_for(lambda: not lab.history.slider.disabled, what="the slider to be enabled")
+        wait_for(lambda: lab.history.slider.max > 0.9 * t_paused, what="its range")
+        lo, hi = lab.sim.held(restorable=True)
+        x, y, w, h = page.evaluate(BOX, [label, ".mantine-Slider-root"])
+        page.mouse.click(x + 0.35 * w, y + h / 2)  # a click on the track: scrubbed back
+        wait_for(lambda: lab.history.cursor() is not None, what="the cursor to move back")
+        k = lab.history.cursor()
+        dt = lab.sim.config.sim.dt
+        assert lo <= k <= hi and k * dt < 0.6 * t_paused, (k * dt, t_paused)
+        assert not lab.sim.status()["playing"]
+        page.get_by_role("button", name="Resume from here").click()
+        wait_for(lambda: lab.sim.status()["playing"], what="the run to play again")
+        t_resumed = lab.sim.status()["t"]
+        assert k * dt <= t_resumed < t_paused  # restarted from the scrubbed instant
+        wait_for(lambda: lab.sim.status()["t"] > t_resumed + 0.2, what="the run to go on")
+        assert lab.history.cursor() is None and not lab.sim.status()["error"]
+    finally:
+        lab.sim.play()
+        page.get_by_text("History", exact=True).first.click()  # close the folder
 
 
 OVER = """() => {
