@@ -291,14 +291,15 @@ def test_scrubbing_back_in_the_history_folder_resumes_from_there(page, lab):
     try:
         t_paused = lab.sim.status()["t"]
         wait_for(lambda: not lab.history.slider.disabled, what="the slider to be enabled")
-        wait_for(lambda: lab.history.slider.max > 0.9 * t_paused, what="its range")
+        wait_for(lambda: lab.history.slider.max > t_paused - 0.01, what="its range")
         lo, hi = lab.sim.held(restorable=True)
         x, y, w, h = page.evaluate(BOX, [label, ".mantine-Slider-root"])
         page.mouse.click(x + 0.35 * w, y + h / 2)  # a click on the track: scrubbed back
         wait_for(lambda: lab.history.cursor() is not None, what="the cursor to move back")
         k = lab.history.cursor()
         dt = lab.sim.config.sim.dt
-        assert lo <= k <= hi and k * dt < 0.6 * t_paused, (k * dt, t_paused)
+        # about a third into the held window (it may start after 0: the ring buffer)
+        assert lo <= k < lo + 0.6 * (hi - lo), (k, lo, hi)
         assert not lab.sim.status()["playing"]
         page.get_by_role("button", name="Resume from here").click()
         wait_for(lambda: lab.sim.status()["playing"], what="the run to play again")
