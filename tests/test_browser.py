@@ -285,7 +285,8 @@ def test_scrubbing_back_in_the_history_folder_resumes_from_there(page, lab):
     """Pause, drag the History slider back to about a third of the held window and press
     "Resume from here": the run restarts from that instant and plays."""
     label = "history t [s]"
-    page.get_by_role("button", name="Pause", exact=True).click()
+    # (a click event on the button itself: a notification may lie over it on a slow page)
+    page.get_by_role("button", name="Pause", exact=True).dispatch_event("click")
     wait_for(lambda: not lab.sim.status()["playing"], what="the run to pause")
     open_folder(page, "History", label, ".mantine-Slider-root")
     try:
@@ -301,7 +302,7 @@ def test_scrubbing_back_in_the_history_folder_resumes_from_there(page, lab):
         # about a third into the held window (it may start after 0: the ring buffer)
         assert lo <= k < lo + 0.6 * (hi - lo), (k, lo, hi)
         assert not lab.sim.status()["playing"]
-        page.get_by_role("button", name="Resume from here").click()
+        page.get_by_role("button", name="Resume from here").dispatch_event("click")
         wait_for(lambda: lab.sim.status()["playing"], what="the run to play again")
         t_resumed = lab.sim.status()["t"]
         assert k * dt <= t_resumed < t_paused  # restarted from the scrubbed instant
