@@ -707,6 +707,21 @@ class LabGui:
         self.e_log = on
         self._e_range = None
 
+    def _read_typed(self, p, box) -> None:
+        """``box`` is the text box of parameter ``p``: what is typed in it is read on the server
+        (:meth:`_apply_text`) once the typing pauses; the box is ``self.texts[p.key]``."""
+        box.on_update(
+            lambda ev: (
+                None
+                if self._quiet.on
+                else self._typed(
+                    p.key,
+                    lambda: self.post_call(lambda job: self._apply_text(job, p), box, ev),
+                )
+            )
+        )
+        self.texts[p.key] = box
+
     def _add_param(self, gui, p: Param) -> None:
         v = p.value_of(self.cfg)
         if p.kind == "slider":
@@ -727,17 +742,7 @@ class LabGui:
                 initial_value=v,
                 hint=p.hint,
             )
-            text.on_update(
-                lambda ev, p=p, text=text: (
-                    None
-                    if self._quiet.on
-                    else self._typed(
-                        p.key,
-                        lambda: self.post_call(lambda job, p=p: self._apply_text(job, p), text, ev),
-                    )
-                )
-            )
-            self.texts[p.key] = text
+            self._read_typed(p, text)
         elif p.kind == "dropdown":
             opts = tuple(p.options) if v in p.options else tuple(p.options) + (v,)
             h = gui.add_dropdown(p.label, opts, initial_value=v, hint=p.hint)
@@ -750,17 +755,7 @@ class LabGui:
                 hint=(p.hint + "; " if p.hint else "") + "type three numbers x, y, z "
                 "(e.g. 0.02, 0, 0 or 1e-2, 0, 0)",
             )
-            h.on_update(
-                lambda ev, p=p, h=h: (
-                    None
-                    if self._quiet.on
-                    else self._typed(
-                        p.key,
-                        lambda: self.post_call(lambda job, p=p: self._apply_text(job, p), h, ev),
-                    )
-                )
-            )
-            self.texts[p.key] = h
+            self._read_typed(p, h)
             self.params.append((p, h))
             return
         else:  # pragma: no cover

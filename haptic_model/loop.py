@@ -96,6 +96,12 @@ ST_SIZE = 17
 HP_KH, HP_BH, HP_DELAY, HP_ON, HP_MAXW = 0, 1, 2, 3, 4
 HP_SIZE = 5
 
+# INLINED: the four kernels that pass a station's geometry (trig, tip, surface, passive
+# torque and the 21 contact terms) are inlined in numba's IR: called, each would pass that
+# tuple through memory; inlined, the loop took ~10-20 % less time a step at the same compile
+# time (33 s CPU cold). Inlining the small arithmetic kernels too gave a few % more for 1.6x
+# the compile time (runs of paper, texture, guided side by side; 2026-12-16).
+
 # sub-steps of a control period in which the contact set changes (touch, lift-off)
 NSUB_SWITCH = 8
 
@@ -106,7 +112,7 @@ DIVERGED = {
 }
 
 
-@njit
+@njit(inline="always")  # see INLINED
 def station_geometry(dp, op, kind, sp, grid, t, q1, q2, q3, w1, w2, w3):
     """What every right-hand-side evaluation at one state (q, qd) and time t shares, whatever
     the torque: (trig(q), x, y, z, surface_eval at x, passive torque of friction and hard
@@ -114,7 +120,7 @@ def station_geometry(dp, op, kind, sp, grid, t, q1, q2, q3, w1, w2, w3):
     return geometry_t(dp, op, kind, sp, grid, t, trig(q1, q2, q3), q1, q2, q3, w1, w2, w3)
 
 
-@njit
+@njit(inline="always")  # see INLINED
 def geometry_t(dp, op, kind, sp, grid, t, T, q1, q2, q3, w1, w2, w3):
     """:func:`station_geometry` with trig(q) given."""
     x, y, z = fk_t(dp, T)
@@ -124,7 +130,7 @@ def geometry_t(dp, op, kind, sp, grid, t, T, q1, q2, q3, w1, w2, w3):
     return T, x, y, z, surf, p, ct
 
 
-@njit
+@njit(inline="always")  # see INLINED
 def rates_at(g, t1, t2, t3):
     """:func:`device_rates` at a state whose :func:`station_geometry` ``g`` is known."""
     p = g[5]
@@ -177,7 +183,7 @@ def trig_shift(T, d1, d2, d3):
     )
 
 
-@njit
+@njit(inline="always")  # see INLINED
 def stage_rates(dp, op, kind, sp, grid, t, T0, q1, q2, q3, d1, d2, d3, w1, w2, w3, t1, t2, t3):
     """The right-hand side at (q + d, w): one RK4 stage from a state of trig T0 = trig(q)."""
     g = geometry_t(
