@@ -10,7 +10,9 @@ stiffness, damping, texture, friction mu f_n) and hands the delayed reference (X
 f_d) to ``SimThread.set_external`` continuously, so velocity and force stay current while the
 handle rests. When the remote's reference first asks for contact (the local touch, after the
 transmission delay) it re-arms the TBG (``sim.rearm()``), because the engine skips its own
-re-arm on contact when the TBG was armed less than t_b ago.
+re-arm on contact when the TBG was armed less than t_b ago. While guide mode is off the thread
+sleeps on an event (no polling): switching guide mode on wakes it, and
+:meth:`GuideWorker.close` wakes it to stop.
 
 :class:`GuideWorker` owns the live session and the local history; every other thread (the
 panel's worker changing the local object or the delay, the drawing loop reading the local
@@ -52,7 +54,8 @@ def clamp_to_reach(x: np.ndarray, device) -> np.ndarray:
 
 
 class GuideWorker:
-    """The 200 Hz thread of guide mode and the state it shares with the rest of the lab.
+    """The 200 Hz thread of guide mode (asleep while it is off) and the state it shares with
+    the rest of the lab.
 
     Args:
         sim: the :class:`~app.simthread.SimThread` (``status``, ``set_external``, ``rearm``).
@@ -60,6 +63,8 @@ class GuideWorker:
 
     Attributes (read them from any thread):
         ticks: guide updates handed to the simulation so far (worker thread only writes it).
+        wakeups: passes of the thread's loop so far, ticking or not (none while guide mode
+            is off: the thread then sleeps until :meth:`activate` or :meth:`close`).
         error: the traceback of the last tick that raised ("" when none did).
         local_contacts: sim times of the local stylus touching the local object [s].
         rearms: sim times of the TBG re-arms sent at the remote's first contact [s].
@@ -69,6 +74,7 @@ class GuideWorker:
         self.sim = sim
         self.handle = handle
         self.ticks = 0
+        self.wakeups = 0
         self.error = ""
         # everything below: guarded by _lock (worker, panel worker, drawing loop)
         self._lock = threading.Lock()
@@ -83,6 +89,7 @@ class GuideWorker:
         self.local_contacts: list[float] = []
         self.rearms: list[float] = []
         self._stop = threading.Event()
+        self._on = threading.Event()  # set while active (and by close): the thread runs
         self._thread = threading.Thread(target=self._run, name="haptic-lab-guide", daemon=True)
         self._thread.start()
 
@@ -129,11 +136,14 @@ class GuideWorker:
                 self.local_contacts.append(t)
                 self.rearms.append(t)
             self._active = True
+            self._on.set()
 
     def deactivate(self) -> None:
         """Guide mode off: the worker stops feeding the simulation; a recording stops."""
         with self._lock:
             self._active = False
+            if not self._stop.is_set():
+                self._on.clear()  # the thread sleeps after its current pass
             if self._session is not None:
                 self._session.stop_recording()
 
@@ -229,6 +239,11 @@ class GuideWorker:
         period = 1.0 / RATE
         next_t = time.perf_counter()
         while not self._stop.is_set():
+            if not self._on.is_set():  # guide mode off: sleep until it is on (or close)
+                self._on.wait()
+                next_t = time.perf_counter()
+                continue
+            self.wakeups += 1
             if self._active:
                 try:
                     self.tick()
@@ -285,8 +300,9 @@ class GuideWorker:
         self._history.append((last.t, *last.x, last.f_n, last.f_T, last.phi, *xd, fd))
 
     def close(self, timeout: float = 1.0) -> None:
-        """Stop the thread and join it."""
+        """Stop the thread (waking it when it sleeps) and join it."""
         self._stop.set()
+        self._on.set()
         self._thread.join(timeout)
 
 
