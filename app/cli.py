@@ -22,8 +22,16 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from pathlib import Path
+
+#: native thread pools limited to one thread unless the environment says otherwise: set before
+#: numpy (and scipy, each with its own OpenBLAS) is first imported, or the pools' idle threads
+#: spin beside every small matrix product of the lab and the runs (3x3 matrices gain nothing)
+NATIVE_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+for _var in NATIVE_THREAD_VARS:
+    os.environ.setdefault(_var, "1")
 
 #: a headless run shows a progress bar (stderr, terminal only) once it has taken this long [s]
 PROGRESS_AFTER = 3.0
