@@ -7,8 +7,12 @@ at a step boundary). Drawing reads copies taken under the same lock the thread s
 it never sees a half-written row.
 
 Pacing: the thread keeps simulated time on the wall clock times ``speed`` (1 kHz control
-steps run in bursts of a few milliseconds, then it sleeps), or runs flat out with
-``speed = inf``. When it cannot keep up it says so (``lagging``) and re-anchors instead of
+steps run in bursts of :data:`BURST` of wall time, 20 ms: the thread wakes 50 times a second,
+and the simulated instant lags the wall clock by at most one burst, under the 50 ms of a drawn
+frame), or runs flat out with ``speed = inf``. A command (a new configuration, a re-arm, play,
+a speed) wakes the sleeping thread at once: it is applied and the steps due are stepped with
+it right away, without waiting for the rest of the burst. While paused the thread sleeps until
+a command comes. When it cannot keep up it says so (``lagging``) and re-anchors instead of
 piling up debt. A diverging state pauses the run with the reason; an unexpected exception is
 caught, reported in ``status()['error']`` and pauses the run: the thread and the server live on.
 The engine's log is a ring buffer, so memory stays flat however long the lab runs.
@@ -37,7 +41,8 @@ from haptic_model.config import LabConfig, TimedChange
 from haptic_model.controllers import CS_T0
 from haptic_model.simulation import COLUMNS, Engine, PackedConfig, Run, pack_config, simulate
 
-BURST = 0.004  # wall seconds of simulated steps per burst at finite speed
+BURST = 0.02  # wall seconds of simulated steps per burst at finite speed (50 wake-ups/s)
+PAUSED_WAIT = 1.0  # [s] longest sleep while paused (a command wakes the thread at once)
 MAX_LAG = 0.25  # wall seconds behind before re-anchoring (and flagging lagging)
 FAST_CHUNK = 250  # steps per burst with speed = inf
 SNAPSHOT_EVERY = 100  # control steps between periodic snapshots of the full state (100 ms)
@@ -353,9 +358,12 @@ class SimThread:
             self._record_external = True
 
     # ------------------------------------------------------------------ the thread
-    def _apply_pending(self) -> None:
+    def _apply_pending(self) -> int:
+        """Apply every posted command (under _lock); the number applied."""
         eng = self.engine
+        applied = 0
         while self._pending:
+            applied += 1
             cmd = self._pending.popleft()
             kind = cmd[0]
             if kind == "config":
@@ -407,6 +415,7 @@ class SimThread:
                 self._error = ""
                 self._playing = cmd[2]
                 self._anchor()
+        return applied
 
     def _snapshot(self) -> None:
         """Keep the full state at the current step (under _lock); a snapshot of the same
@@ -467,9 +476,9 @@ class SimThread:
             try:
                 with self._lock:
                     eng.interrupt[0] = 0
-                    self._apply_pending()
+                    commanded = self._apply_pending() > 0
                 if not self._playing:
-                    self._wake.wait(0.05)
+                    self._wake.wait(PAUSED_WAIT)
                     self._wake.clear()
                     last_k, last_wall = eng.k, time.perf_counter()
                     continue
@@ -483,7 +492,9 @@ class SimThread:
                         self._lagging = True
                         self._anchor()
                         n = int(BURST * self._speed / dt) + 1
-                    if n < max(1, int(BURST * self._speed / dt)):
+                    # sleep until a burst is due, unless a command just came: then the steps
+                    # due are stepped at once (a change shows without waiting for the burst)
+                    if n < (1 if commanded else max(1, int(BURST * self._speed / dt))):
                         wait = (max(1, int(BURST * self._speed / dt)) - max(n, 0)) * dt
                         self._wake.wait(min(wait / self._speed, 0.05))
                         self._wake.clear()

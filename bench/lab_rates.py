@@ -6,7 +6,7 @@
 Starts the lab in-process on a free loopback port, no browser, and prints:
 
 * pacing: simulated seconds per wall second at 1x and 4x (target = the speed), and how far
-  simulated time ever ran ahead of wall time x speed (bounded by one burst);
+  simulated time ever ran ahead of wall time x speed (bounded by one burst, 20 ms);
 * flat out: simulated seconds per wall second at speed = inf;
 * the draw loop's frame rate (target 20 Hz) and plot updates per second (target 5 Hz, when
   the log moved on), with one websocket tab connected (the lab draws only for tabs);

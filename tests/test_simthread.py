@@ -106,6 +106,43 @@ def test_parameter_change_takes_effect_at_the_next_control_step(sim):
     assert fd[i] == pytest.approx(3.0 + tr.f2 * np.sin(tr.omega3 * t[i]), abs=1e-12)
 
 
+def test_a_command_is_stepped_at_once_without_waiting_for_the_burst(monkeypatch):
+    """Bursts made endless (the paced loop on its own never steps): a parameter change still
+    wakes the thread, which applies it and steps the steps due with it at once."""
+    import haptic_lab.simthread as simthread
+
+    monkeypatch.setattr(simthread, "BURST", 1e4)
+    monkeypatch.setattr(simthread, "MAX_LAG", 1e9)
+    th = SimThread(PAPER, window=30.0).start()
+    try:
+        time.sleep(0.1)
+        assert th.status()["k"] == 0  # nothing steps until a burst is due
+        new = apply_overrides(PAPER, ["trajectory.f1=3.0"])
+        th.set_config(new)
+        wait_for(lambda: th.status()["k"] > 0, what="the steps due after the change")
+        assert th.applied_at == [0]
+        w = th.window(30.0)
+        tr = PAPER.trajectory
+        np.testing.assert_allclose(w["f_d"], 3.0 + tr.f2 * np.sin(tr.omega3 * w["t"]), atol=1e-12)
+    finally:
+        assert th.stop(timeout=PATIENCE)
+
+
+def test_a_paused_thread_wakes_for_a_command(sim, monkeypatch):
+    """Paused, the thread sleeps until a command comes (no polling timeout needed)."""
+    import haptic_lab.simthread as simthread
+
+    monkeypatch.setattr(simthread, "PAUSED_WAIT", 1e4)
+    sim.pause()
+    assert sim.wait_idle(PATIENCE)
+    time.sleep(0.1)  # asleep now, with its endless timeout
+    k0 = sim.status()["k"]
+    sim.step_once(3)
+    wait_for(lambda: sim.status()["k"] == k0 + 3, what="three steps")
+    sim.play()
+    runs_on(sim)
+
+
 def test_a_bad_value_is_refused_and_the_running_config_is_untouched(sim):
     with pytest.raises(ValueError, match="k = -5"):
         sim.set_config(apply_overrides(PAPER, ["object.k=-5"]))
