@@ -128,6 +128,98 @@ def arrow_from(origin: np.ndarray, vec: np.ndarray) -> np.ndarray:
     return np.array([[origin, origin + vec]], np.float32)
 
 
+def _quat_mul(a, b) -> tuple[float, float, float, float]:
+    """Hamilton product of unit quaternions ``a`` ⊗ ``b`` (w, x, y, z): rotation a after b."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+class UrdfPoser:
+    """Poses the joint frames of a ``viser.extras.ViserUrdf`` from its actuated joint values,
+    sending only the frames that moved.
+
+    Each joint frame's pose relative to its parent is the URDF's joint transform: the origin,
+    then a rotation by the joint value about the axis (revolute, continuous) or a slide along
+    it (prismatic); a mimic joint's value is ``multiplier * value + offset`` of the joint it
+    mimics; a fixed joint is its origin. The same transforms as ``ViserUrdf.update_cfg``
+    (yourdfpy's scene graph), which recomputes and re-sends every frame (position and
+    orientation) at every call; here a revolute frame whose value is unchanged sends nothing,
+    one that moved sends its orientation only (its position is its origin's), a fixed frame
+    is sent once. Falls back to ``update_cfg`` when the ViserUrdf does not expose its joints
+    (another viser version).
+
+    Args:
+        vurdf: the ViserUrdf, built; its joint frames are posed by :meth:`pose` from then on.
+    """
+
+    def __init__(self, vurdf):
+        self.vurdf = vurdf
+        self.frames_sent = 0  # frame updates sent so far (position or orientation)
+        self._items: list[list] | None = None
+        try:
+            joints, frames = vurdf._joint_map_values, vurdf._joint_frames
+            urdf, scale = vurdf._urdf, float(vurdf._scale)
+            names = list(urdf.actuated_joint_names)
+        except AttributeError:
+            return
+        from viser import transforms as tf
+
+        items = []
+        for joint, frame in zip(joints, frames):
+            origin = np.eye(4) if joint.origin is None else np.asarray(joint.origin, float)
+            q0 = tuple(float(v) for v in tf.SO3.from_matrix(origin[:3, :3]).wxyz)
+            p0 = origin[:3, 3] * scale
+            kind = joint.type if joint.type in ("revolute", "continuous", "prismatic") else "fixed"
+            axis = np.asarray(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0), float)
+            axis = axis / np.linalg.norm(axis)
+            src, mult, off = None, 1.0, 0.0  # the value: mult * cfg[src] + off
+            if joint.mimic is not None:
+                mult, off = float(joint.mimic.multiplier), float(joint.mimic.offset)
+                src = names.index(joint.mimic.joint) if joint.mimic.joint in names else None
+            elif kind != "fixed":
+                src = names.index(joint.name)
+            slide = origin[:3, :3] @ axis * scale  # a prismatic joint's motion per unit
+            # [kind, frame, origin wxyz, origin position, axis, slide, source, mult, offset,
+            #  the value last sent (None: nothing sent yet)]
+            items.append([kind, frame, q0, p0, axis, slide, src, mult, off, None])
+        self._items = items
+
+    def pose(self, cfg) -> None:
+        """Pose the frames at the actuated joint values ``cfg`` (in the URDF's order)."""
+        if self._items is None:
+            self.vurdf.update_cfg(np.asarray(cfg, float))
+            return
+        for item in self._items:
+            kind, frame, q0, p0, axis, slide, src, mult, off, last = item
+            if kind == "fixed":
+                if last is None:
+                    frame.wxyz, frame.position = q0, tuple(p0)
+                    item[9] = 0.0
+                    self.frames_sent += 1
+                continue
+            v = (float(cfg[src]) if src is not None else 0.0) * mult + off
+            if v == last:
+                continue
+            if kind == "prismatic":
+                if last is None:
+                    frame.wxyz = q0
+                frame.position = tuple(p0 + slide * v)
+            else:
+                h = 0.5 * v
+                sh = math.sin(h)
+                frame.wxyz = _quat_mul(q0, (math.cos(h), sh * axis[0], sh * axis[1], sh * axis[2]))
+                if last is None:
+                    frame.position = tuple(p0)
+            item[9] = v
+            self.frames_sent += 1
+
+
 class LabScene:
     """Scene nodes of the lab, created once; :meth:`update` moves them."""
 
@@ -155,6 +247,7 @@ class LabScene:
         )
         self.phantom_frame = self.scene.add_frame("/phantom", show_axes=False)
         self.urdf = ViserUrdf(server, urdf_or_path=urdf_path(), root_node_name="/phantom")
+        self.poser = UrdfPoser(self.urdf)  # sends only the link frames that moved
         self.device = Phantom(cfg.device)
         # forces, markers, lines
         kw = dict(shaft_radius=0.0012, head_radius=0.0035, head_length=0.008)
@@ -254,7 +347,7 @@ class LabScene:
     # ------------------------------------------------------------------ drawing
     def pose(self, q) -> None:
         vals = self.device.urdf_joint_values(q)
-        self.urdf.update_cfg(np.array([vals[name] for name in URDF_JOINTS]))
+        self.poser.pose([vals[name] for name in URDF_JOINTS])
 
     def update(self, row: dict, trail: dict | None = None, *, trail_due: bool = True) -> None:
         """Draw one frame from ONE logged row (and, for the trail, the window ending at it).

@@ -335,3 +335,68 @@ def test_viser_urdf_builds_the_scene_offline_and_poses_it(dev):
         vurdf.update_cfg(np.zeros(3))
     finally:
         server.stop()
+
+
+def _rotation(wxyz) -> np.ndarray:
+    w, x, y, z = (float(v) for v in wxyz)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+@pytest.mark.timeout(120)
+def test_the_lab_poser_puts_every_link_frame_where_yourdfpy_puts_it(urdf, dev):
+    """UrdfPoser (the lab's own joint transforms, mimic joints included) against yourdfpy's
+    scene graph: every joint frame's pose relative to its parent, at random configurations."""
+    import viser
+    from viser.extras import ViserUrdf
+
+    from haptic_lab.scene import UrdfPoser
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        vurdf = ViserUrdf(server, urdf_or_path=urdf_path(), root_node_name="/phantom")
+        poser = UrdfPoser(vurdf)
+        joints = list(urdf.joint_map.values())
+        assert len(vurdf._joint_frames) == len(joints) == 6
+        for q in random_configurations(dev, 20):
+            values = dev.urdf_joint_values(q)
+            poser.pose([values[name] for name in URDF_JOINTS])
+            pose(urdf, dev, q)
+            for joint, frame in zip(joints, vurdf._joint_frames):
+                T = urdf.get_transform(joint.child, joint.parent)
+                np.testing.assert_allclose(_rotation(frame.wxyz), T[:3, :3], atol=1e-12)
+                np.testing.assert_allclose(frame.position, T[:3, 3], atol=1e-15)
+    finally:
+        server.stop()
+
+
+@pytest.mark.timeout(120)
+def test_the_lab_poser_sends_only_the_frames_that_moved(dev):
+    """The same configuration again sends nothing; the elbow alone moves the elbow, crank and
+    coupler frames (the parallelogram's mimic joints), not yaw's or the shoulder's."""
+    import viser
+    from viser.extras import ViserUrdf
+
+    from haptic_lab.scene import UrdfPoser
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    counter = server._websock_server._broadcast_buffer
+
+    try:
+        vurdf = ViserUrdf(server, urdf_or_path=urdf_path(), root_node_name="/phantom")
+        poser = UrdfPoser(vurdf)
+        poser.pose([0.1, 0.2, -1.0])
+        assert poser.frames_sent == 6  # the first pose: every frame
+        n = counter.message_counter
+        poser.pose([0.1, 0.2, -1.0])
+        assert poser.frames_sent == 6 and counter.message_counter == n
+        poser.pose([0.1, 0.2, -0.9])
+        assert poser.frames_sent == 9
+        assert counter.message_counter == n + 3  # three orientations, no position
+    finally:
+        server.stop()
