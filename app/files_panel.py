@@ -44,7 +44,8 @@ HEADLESS_NAME = "haptic-lab-headless.csv"
 SPANS = {"last 10 s": 10.0, "last 60 s": 60.0, "all held": None}  # [s] (None: the whole ring)
 FORMATS = (".csv", ".csv.gz")
 SIZE_SAMPLE = 1000  # rows encoded to measure the bytes per row of each format
-SIZE_EVERY = 5  # status updates (5 Hz) per size estimate
+SIZE_EVERY = 60  # status updates (4 Hz) per new measure of the bytes per row (15 s): the
+# rows' sizes change slowly, and encoding SIZE_SAMPLE rows costs tens of ms of the drawing loop
 
 
 def human_size(n: float) -> str:
@@ -326,7 +327,8 @@ class FilesPanel:
     # ------------------------------------------------------------------ status (draw loop)
     def update_span(self, st: dict, dt: float) -> None:
         """What the log holds, shown above the export buttons, and the size of each export
-        choice (5 Hz; the bytes per row are measured once a second)."""
+        choice (at the status rate, 4 Hz; the bytes per row are measured every
+        :data:`SIZE_EVERY` calls, 15 s)."""
         a, b = st.get("span", (0.0, st["t"]))
         rows = int(round((b - a) / dt))
         span = (
@@ -342,10 +344,14 @@ class FilesPanel:
     def measure_bytes_per_row(self) -> dict[str, float]:
         """Bytes per CSV row of each format, measured by encoding the last
         :data:`SIZE_SAMPLE` rows held (plain and gzip)."""
+        import gzip
+
         run = self.sim.recorded_run(SIZE_SAMPLE)
         if len(run) == 0:
             return {}
-        return {fmt: len(run.csv_bytes(gz=fmt == ".csv.gz")) / len(run) for fmt in FORMATS}
+        plain = run.csv_bytes()  # encoded once; the .csv.gz is its gzip (as Run.csv_bytes)
+        sizes = {".csv": len(plain), ".csv.gz": len(gzip.compress(plain, compresslevel=6, mtime=0))}
+        return {fmt: sizes[fmt] / len(run) for fmt in FORMATS}
 
     def export_sizes(self, st: dict | None = None) -> dict[tuple[str, str], int]:
         """Estimated bytes of every (span, format) choice: rows of the span x the measured

@@ -168,6 +168,33 @@ def test_export_spans_formats_and_sizes(lab, tmp_path):
     sim.play()
 
 
+def test_the_status_re_encodes_the_size_sample_only_every_size_every_updates(lab, monkeypatch):
+    """The sizes shown follow the status (4 Hz) but the CSV sample behind the bytes per row is
+    encoded once per SIZE_EVERY updates (the drawing loop's cost), counted, not timed."""
+    from haptic_lab.files_panel import SIZE_EVERY
+
+    files = lab.gui.files
+    calls = {"update": 0, "measure": 0}
+    update, measure = files.update_span, files.measure_bytes_per_row
+
+    def counted_update(*a, **k):
+        calls["update"] += 1
+        return update(*a, **k)
+
+    def counted_measure():
+        calls["measure"] += 1
+        return measure()
+
+    monkeypatch.setattr(files, "measure_bytes_per_row", counted_measure)
+    monkeypatch.setattr(files, "update_span", counted_update)
+    st, dt = lab.sim.status(), lab.sim.config.sim.dt
+    for _ in range(3 * SIZE_EVERY):
+        files.update_span(st, dt)
+    assert calls["update"] >= 3 * SIZE_EVERY
+    assert 1 <= calls["measure"] <= calls["update"] // SIZE_EVERY + 1
+    assert SIZE_EVERY >= 20  # at 4 Hz: a new measure every 5 s or longer
+
+
 def test_run_to_csv_gz_is_read_back_equal(tmp_path):
     run = simulate(load_preset("paper"), duration=0.3)
     path = run.to_csv(tmp_path / "x.csv.gz")
