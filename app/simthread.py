@@ -9,7 +9,8 @@ it never sees a half-written row.
 Pacing: the thread keeps simulated time on the wall clock times ``speed`` (1 kHz control
 steps run in bursts of :data:`BURST` of wall time, 20 ms: the thread wakes 50 times a second,
 and the simulated instant lags the wall clock by at most one burst, under the 50 ms of a drawn
-frame), or runs flat out with ``speed = inf``. A command (a new configuration, a re-arm, play,
+frame; :data:`BURST_EXTERNAL`, 4 ms, while the guide's 200 Hz worker writes an external
+reference), or runs flat out with ``speed = inf``. A command (a new configuration, a re-arm, play,
 a speed) wakes the sleeping thread at once: it is applied and the steps due are stepped with
 it right away, without waiting for the rest of the burst. While paused the thread sleeps until
 a command comes. When it cannot keep up it says so (``lagging``) and re-anchors instead of
@@ -42,6 +43,9 @@ from haptic_model.controllers import CS_T0
 from haptic_model.simulation import COLUMNS, Engine, PackedConfig, Run, pack_config, simulate
 
 BURST = 0.02  # wall seconds of simulated steps per burst at finite speed (50 wake-ups/s)
+BURST_EXTERNAL = 0.004  # the same while an external reference drives the run (the guide
+# worker writes it at 200 Hz): bursts shorter than its period, so each write reaches the steps
+# after it instead of one write in four
 PAUSED_WAIT = 1.0  # [s] longest sleep while paused (a command wakes the thread at once)
 MAX_LAG = 0.25  # wall seconds behind before re-anchoring (and flagging lagging)
 FAST_CHUNK = 250  # steps per burst with speed = inf
@@ -486,16 +490,18 @@ class SimThread:
                 if self._speed == math.inf:
                     n = FAST_CHUNK
                 else:
+                    live = eng.cfg.trajectory.kind == "external"  # the guide writes it
+                    burst = BURST_EXTERNAL if live else BURST
                     due = self._anchor_k + int((now - self._anchor_wall) * self._speed / dt)
                     n = due - eng.k
                     if n * dt / self._speed > MAX_LAG:
                         self._lagging = True
                         self._anchor()
-                        n = int(BURST * self._speed / dt) + 1
+                        n = int(burst * self._speed / dt) + 1
                     # sleep until a burst is due, unless a command just came: then the steps
                     # due are stepped at once (a change shows without waiting for the burst)
-                    if n < (1 if commanded else max(1, int(BURST * self._speed / dt))):
-                        wait = (max(1, int(BURST * self._speed / dt)) - max(n, 0)) * dt
+                    if n < (1 if commanded else max(1, int(burst * self._speed / dt))):
+                        wait = (max(1, int(burst * self._speed / dt)) - max(n, 0)) * dt
                         self._wake.wait(min(wait / self._speed, 0.05))
                         self._wake.clear()
                         continue

@@ -128,6 +128,37 @@ def test_a_command_is_stepped_at_once_without_waiting_for_the_burst(monkeypatch)
         assert th.stop(timeout=PATIENCE)
 
 
+def test_an_externally_driven_run_keeps_short_bursts(monkeypatch):
+    """The paced loop's long bursts made endless: a run whose reference is written live (the
+    guide's 200 Hz worker, trajectory kind "external") still steps on its own, in
+    BURST_EXTERNAL bursts, so each write reaches the steps after it; the guide's writes go on
+    being recorded with their steps."""
+    import haptic_lab.simthread as simthread
+
+    monkeypatch.setattr(simthread, "BURST", 1e4)
+    monkeypatch.setattr(simthread, "MAX_LAG", 1e9)
+    assert simthread.BURST_EXTERNAL <= 0.005  # no longer than the guide worker's period
+    ext = apply_overrides(
+        PAPER,
+        [
+            'trajectory.kind="external"',
+            "trajectory.start_in_contact=false",
+            "trajectory.initial_offset=[0.0, 0.0, 0.0]",
+        ],
+    )
+    th = SimThread(ext, window=30.0).start()
+    try:
+        wait_for(lambda: "x" in th.latest(), what="a logged row")
+        row = th.latest()
+        for i in range(5):
+            k = th.status()["k"]
+            th.set_external([row["x"], row["y"], row["z"] + 0.001 * i], [0.0, 0.0, 0.0], 0.0)
+            wait_for(lambda k=k: th.status()["k"] > k, what="steps after an external write")
+        assert th.history_memory()["ext_events"] == 5
+    finally:
+        assert th.stop(timeout=PATIENCE)
+
+
 def test_a_paused_thread_wakes_for_a_command(sim, monkeypatch):
     """Paused, the thread sleeps until a command comes (no polling timeout needed)."""
     import haptic_lab.simthread as simthread
