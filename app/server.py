@@ -3,12 +3,14 @@
 One :class:`Lab` is shared by every tab that connects: a viser server (scene and GUI are
 server-global), the background :class:`~app.simthread.SimThread` that owns stepping and pacing,
 the 3-D view (:mod:`app.scene`), the control panel (:mod:`app.gui`, with its job worker), the
-Guide folder (:mod:`app.guide_panel`, with the 200 Hz guide worker and the guide's drawing) and
-a drawing thread that never steps the engine. While at least one tab is connected it draws
-20 frames a second, each from ONE copy of the log (the frame's row is the copy's last row and
-the trail is the window ending there), sent to the browsers as one ``server.atomic()`` batch
-holding only what changed; the trail at 10 Hz, plots at 5 Hz (when the log moved on), the
-status at 4 Hz (when its text changed). With no tab connected it waits and sends nothing.
+Guide folder (:mod:`app.guide_panel`, with the 200 Hz guide worker, asleep while guide mode is
+off, and the guide's drawing) and a drawing thread that never steps the engine. While at least
+one tab is connected it draws 20 frames a second, each from ONE copy of the log (the frame's row
+is the copy's last row and the trail is the window ending there), sent to the browsers as one
+``server.atomic()`` batch holding only what changed (the device's link frames that moved, the
+arrows and markers that moved by more than a micrometre); the trail at 10 Hz, plots at 5 Hz
+(when the log moved on), the status at 4 Hz (when its text changed). With no tab connected it
+waits and sends nothing.
 ``haptic-lab serve`` goes through :class:`LabStarter`: the page answers at once, the kernels
 compile (or load) in the background while the status says so, then the simulation starts.
 Each tab's view is kept in its browser's localStorage, so a reload shows the view it had.
