@@ -66,9 +66,10 @@ def restore(th: SimThread, k: int) -> None:
 
 
 def test_restored_state_equals_the_logged_row_bit_for_bit(sim):
-    """Run flat out (periodic snapshots every SNAPSHOT_EVERY steps), pause, and restore to steps
-    between snapshots: q and qd of the restored state are the log's row k exactly."""
-    sim.set_speed(math.inf)
+    """Run at 5x (periodic snapshots every SNAPSHOT_EVERY steps), pause, and restore to steps
+    between snapshots: q and qd of the restored state are the log's row k exactly. (Not flat
+    out: the engine is fast enough to run past the held window before the pause lands.)"""
+    sim.set_speed(5.0)
     sim.play()
     wait_for(lambda: sim.status()["k"] > 6 * SNAPSHOT_EVERY + 50, what="the run to advance")
     sim.pause()

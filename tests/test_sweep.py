@@ -363,7 +363,8 @@ def test_sigint_to_a_real_sweep_keeps_the_finished_rows(tmp_path):
             "--grid",
             "t_b=0.1:10:0.1",
             "--duration",
-            "60",
+            "240",  # long enough to be running at the SIGINT however fast the engine is
+            "--yes",
             "--workers",
             "2",
             "--csv",
