@@ -80,7 +80,6 @@ from .device import (
     jacobian9_t,
     jdot_qdot_t,
     mass4_t,
-    minv_apply,
     tip_velocity,
     trig,
 )
@@ -421,15 +420,22 @@ def compliant_force(op, t, x, y, z, vx, vy, vz, surf):
 
 
 @njit
+def inverse_tip_inertia_trace(J, mi):
+    """trace(J M^-1 J^T) [1/kg]: a bound of the tip's inverse inertia in every direction
+    (``mi`` is M^-1 from :func:`inverse_mass`)."""
+    tr = 0.0
+    for i in range(3):  # row i of J through M^-1
+        a1, a2, a3 = mi_apply(mi, J[3 * i], J[3 * i + 1], J[3 * i + 2])
+        tr += J[3 * i] * a1 + J[3 * i + 1] * a2 + J[3 * i + 2] * a3
+    return tr
+
+
+@njit
 def tip_mass_bound(dp, T, J):
     """A lower bound of the tip's apparent mass m_eff = 1 / (n^T J M^-1 J^T n) in every
     direction n: 1 / trace(J M^-1 J^T) [kg] (the trace bounds the largest eigenvalue)."""
     m11, m22, m23, m33 = mass4_t(dp, T)
-    tr = 0.0
-    for i in range(3):  # row i of J through M^-1
-        a1, a2, a3 = minv_apply(m11, m22, m23, m33, J[3 * i], J[3 * i + 1], J[3 * i + 2])
-        tr += J[3 * i] * a1 + J[3 * i + 1] * a2 + J[3 * i + 2] * a3
-    return 1.0 / tr
+    return 1.0 / inverse_tip_inertia_trace(J, inverse_mass(m11, m22, m23, m33))
 
 
 @njit

@@ -379,13 +379,6 @@ def gravity3(dp, q2, q3):
 
 
 @njit
-def minv_apply(m11, m22, m23, m33, v1, v2, v3):
-    """M(q)^-1 v for the block structure of M (joint 1 decoupled, 2x2 block for joints 2-3)."""
-    det = m22 * m33 - m23 * m23
-    return v1 / m11, (m33 * v2 - m23 * v3) / det, (m22 * v3 - m23 * v2) / det
-
-
-@njit
 def passive_torque(dp, q1, q2, q3, w1, w2, w3):
     """Joint friction -B0 qd - Fc tanh(qd/v) plus the hard stops at the joint limits [N m]."""
     veps = dp[DP_VEPS]

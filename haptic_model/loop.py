@@ -68,7 +68,7 @@ from .contact import (
     OP_VSLIP,
     compliant_substeps,
     contact_terms,
-    mi_apply,
+    inverse_tip_inertia_trace,
     rates_with,
 )
 from .controllers import CS_MODE, CS_T0
@@ -132,16 +132,10 @@ def geometry_t(dp, op, kind, sp, grid, t, T, q1, q2, q3, w1, w2, w3):
 
 @njit(inline="always")  # see INLINED
 def rates_at(g, t1, t2, t3):
-    """:func:`device_rates` at a state whose :func:`station_geometry` ``g`` is known."""
+    """The right-hand side of one station (qdd1..3, f_r, f_T, phi, phidot) for the torque
+    t1..t3 at a state whose :func:`station_geometry` ``g`` is known."""
     p = g[5]
     return rates_with(g[6], t1 + p[0], t2 + p[1], t3 + p[2])
-
-
-@njit
-def device_rates(dp, op, kind, sp, grid, t, q1, q2, q3, w1, w2, w3, t1, t2, t3):
-    """Right-hand side of the DAE for one station: (qdd1..3, f_r, f_T, phi, phidot)."""
-    g = station_geometry(dp, op, kind, sp, grid, t, q1, q2, q3, w1, w2, w3)
-    return rates_at(g, t1, t2, t3)
 
 
 _R6, _R12, _R20, _R30, _R42, _R56, _R72 = (1.0 / n for n in (6, 12, 20, 30, 42, 56, 72))
@@ -300,16 +294,6 @@ def slowest_on_segment(ax, ay, az, bx, by, bz):
 
 
 @njit
-def inverse_tip_inertia_trace(J, mi):
-    """trace(J M^-1 J^T) [1/kg]: a bound of the tip's inverse inertia in every direction."""
-    tr = 0.0
-    for i in range(3):  # row i of J through M^-1
-        a1, a2, a3 = mi_apply(mi, J[3 * i], J[3 * i + 1], J[3 * i + 2])
-        tr += J[3 * i] * a1 + J[3 * i + 1] * a2 + J[3 * i + 2] * a3
-    return tr
-
-
-@njit
 def stable_substeps(dp, op, tr, mi, f_r, v_t, in_band, dt, nsub):
     """RK4 sub-steps per control period that keep the stiff parts of the plant resolved.
 
@@ -328,8 +312,8 @@ def stable_substeps(dp, op, tr, mi, f_r, v_t, in_band, dt, nsub):
       Kelvin-Voigt spring-damper, :func:`contact.compliant_substeps`, while in the band.
     * Coulomb joint friction Fc tanh(qd / v): at rest a damper Fc / v on M_ii, h rate <= 1.
 
-    ``tr`` is :func:`inverse_tip_inertia_trace` and ``mi`` M^-1 (:func:`contact.inverse_mass`)
-    at the state. Returns max(nsub, that count), at most 256.
+    ``tr`` is :func:`contact.inverse_tip_inertia_trace` and ``mi`` M^-1
+    (:func:`contact.inverse_mass`) at the state. Returns max(nsub, that count), at most 256.
     """
     need = 0.0
     mu = op[OP_MU]
