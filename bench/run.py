@@ -529,8 +529,11 @@ def bench_numpy(tab: Table, repeats: int, compiled_free: tuple[float, float] | N
 
 def bench_simthread(tab: Table, seconds: float) -> None:
     name = "live SimThread at 1x: share of a core"
-    try:
-        from haptic_lab.simthread import SimThread
+    try:  # the installed package, else this checkout's app/ (an editable install)
+        try:
+            from haptic_lab.simthread import SimThread
+        except ModuleNotFoundError:
+            from app.simthread import SimThread
     except Exception as exc:
         tab.add(name, None, "%", note=f"n/a: app.simthread not importable ({short_error(exc)})")
         return

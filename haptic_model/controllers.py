@@ -53,7 +53,7 @@ import numpy as np
 
 from .checks import in_range, one_of, vec3
 from .contact import OP_EPS, normaliser
-from .device import DP_TAUMAX, jacobian9
+from .device import DP_TAUMAX, jacobian9_t
 from .hybrid import HY_SIZE, HybridParams
 from .impedance import IM_SIZE, ImpedanceParams
 from .jit import njit
@@ -213,41 +213,17 @@ def rearm(cs, t, evx, evy, evz):
 
 
 @njit
-def control_step(
-    cp,
-    op,
-    dph,
-    cs,
-    t,
-    dt,
-    q1,
-    q2,
-    q3,
-    w1,
-    w2,
-    w3,
-    x,
-    y,
-    z,
-    vx,
-    vy,
-    vz,
-    xd,
-    yd,
-    zd,
-    vxd,
-    vyd,
-    vzd,
-    fd,
-    f_s,
-    surf,
-    surf_d,
-):
+def control_step(cp, op, dph, cs, t, dt, meas, T, ref, f_s, surf, surf_d):
     """One 1 kHz step of the switched controller; updates ``cs``, returns (tau1..3, alpha, phase).
 
-    ``dph`` is the packed device of the ESTIMATED Jacobian; ``surf`` the surface at x and
-    ``surf_d`` at X_d; ``f_s`` the force sensor reading.
+    ``meas`` is what the controller measures, (q1..3, qd1..3, x, y, z, xdot1..3) (joint
+    sensors and forward kinematics), ``T`` = trig(q) of those joint angles, ``ref`` the
+    reference (X_d, Xdot_d, f_d) as :func:`~haptic_model.trajectories.desired` returns it,
+    ``f_s`` the force sensor reading; ``dph`` is the packed device of the ESTIMATED Jacobian,
+    ``surf`` the surface at x and ``surf_d`` at X_d.
     """
+    _, _, _, w1, w2, w3, x, y, z, vx, vy, vz = meas
+    xd, yd, zd, vxd, vyd, vzd, fd = ref
     # switching algorithm, phases a/b/c: free law (16)-(18) in a, constrained (19)-(27) in b, c
     phase = phase_of(op, surf[0])
     on_object = surf_d[0] <= cp[CP_LIFT]
@@ -287,7 +263,7 @@ def control_step(
     xrx = vxd - alpha * ex + sdx - gp * cs[CS_SIGP]
     xry = vyd - alpha * ey + sdy - gp * cs[CS_SIGP + 1]
     xrz = vzd - alpha * ez + sdz - gp * cs[CS_SIGP + 2]
-    Jh = jacobian9(dph, q1, q2, q3)
+    Jh = jacobian9_t(dph, T)
     r1, r2, r3 = inv3_apply(Jh, xrx, xry, xrz)  # J_hat^-1 Xdot_r of eqs. (16), (21)
     kd1, kd2, kd3 = cp[CP_KD], cp[CP_KD + 1], cp[CP_KD + 2]
     if mode == 0.0:  # free motion: tau = -K_d (qd - J_hat^-1 Xdot_r), eq. (16)
@@ -315,12 +291,13 @@ def control_step(
         qr3 = r3 - jp3 * pr + beta * jp3
         # force channel of eq. (19): J_phi^T / N [(-f_d + eta dF)
         #                                        + gamma_2 (sgn(mu S_qF) + eta int sgn(S_qF))]
-        uf = (-fd + cp[CP_ETA] * dF + cp[CP_G2] * (sgn(cp, sqf) + cp[CP_ETA] * cs[CS_SIGF])) / N
+        sg_f = sgn(cp, sqf)
+        uf = (-fd + cp[CP_ETA] * dF + cp[CP_G2] * (sg_f + cp[CP_ETA] * cs[CS_SIGF])) / N
         # tau = -K_d S_r + ..., S_r = qd - qd_r (eqs. 24-25): eq. (19)
         tau1 = -kd1 * (w1 - qr1) + jp1 * uf
         tau2 = -kd2 * (w2 - qr2) + jp2 * uf
         tau3 = -kd3 * (w3 - qr3) + jp3 * uf
-        cs[CS_SIGF] += dt * sgn(cp, sqf)  # int sgn(S_qF) of eqs. (19), (23), (27)
+        cs[CS_SIGF] += dt * sg_f  # int sgn(S_qF) of eqs. (19), (23), (27)
         # in contact the normal direction is force-controlled: keep the position integral on
         # the tangent plane (no wind-up against the surface that would hold the stylus down
         # at lift-off)

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .checks import in_range
-from .device import gravity3
+from .device import gravity3_t
 from .jit import njit
 
 # packed gains (a slice of the controller's cp, see controllers.CP_HY)
@@ -82,12 +82,16 @@ class HybridParams:
 
 
 @njit
-def hybrid_force(g, mode, i_f, x, y, z, vx, vy, vz, xd, yd, zd, vxd, vyd, vzd, fd, f_s, nx, ny, nz):
+def hybrid_force(g, mode, i_f, meas, ref, f_s, nx, ny, nz):
     """The Cartesian command F_p + F_f of the hybrid law (module docstring) and dI_F/dt.
 
-    ``mode`` 1 is contact (S = I - n n^T, force along n), 0 free motion (S = I, no force
-    channel); n is the unit outward normal at the tip; ``i_f`` the force integral I_F.
+    ``meas`` and ``ref`` as for :func:`~haptic_model.controllers.control_step` (the tip x,
+    xdot are meas[6:12]; X_d, Xdot_d, f_d the reference); ``mode`` 1 is contact
+    (S = I - n n^T, force along n), 0 free motion (S = I, no force channel); n is the unit
+    outward normal at the tip; ``i_f`` the force integral I_F.
     """
+    x, y, z, vx, vy, vz = meas[6], meas[7], meas[8], meas[9], meas[10], meas[11]
+    xd, yd, zd, vxd, vyd, vzd, fd = ref
     kp, kv = g[HY_KP], g[HY_KV]
     px = kp * (xd - x) + kv * (vxd - vx)
     py = kp * (yd - y) + kv * (vyd - vy)
@@ -102,41 +106,14 @@ def hybrid_force(g, mode, i_f, x, y, z, vx, vy, vz, xd, yd, zd, vxd, vyd, vzd, f
 
 
 @njit
-def hybrid_torque(
-    g,
-    dph,
-    mode,
-    i_f,
-    q1,
-    q2,
-    q3,
-    J,
-    x,
-    y,
-    z,
-    vx,
-    vy,
-    vz,
-    xd,
-    yd,
-    zd,
-    vxd,
-    vyd,
-    vzd,
-    fd,
-    f_s,
-    nx,
-    ny,
-    nz,
-):
+def hybrid_torque(g, dph, mode, i_f, T, J, meas, ref, f_s, nx, ny, nz):
     """tau = J_hat^T (F_p + F_f) + G_hat(q) of the hybrid law; returns (tau1..3, dI_F/dt).
 
-    ``J`` is the estimated Jacobian J_hat (row-major 3x3), ``dph`` its device model.
+    ``T`` is trig(q) of the measured joint angles, ``J`` the estimated Jacobian J_hat
+    (row-major 3x3), ``dph`` its device model.
     """
-    fx, fy, fz, di = hybrid_force(
-        g, mode, i_f, x, y, z, vx, vy, vz, xd, yd, zd, vxd, vyd, vzd, fd, f_s, nx, ny, nz
-    )
-    _, g2, g3 = gravity3(dph, q2, q3)
+    fx, fy, fz, di = hybrid_force(g, mode, i_f, meas, ref, f_s, nx, ny, nz)
+    _, g2, g3 = gravity3_t(dph, T)
     return (
         J[0] * fx + J[3] * fy + J[6] * fz,
         J[1] * fx + J[4] * fy + J[7] * fz + g2,

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .checks import in_range
-from .device import gravity3
+from .device import gravity3_t
 from .jit import njit
 
 IM_K, IM_D = 0, 1
@@ -66,19 +66,21 @@ def rest_point(g, xd, yd, zd, fd, nx, ny, nz):
 
 
 @njit
-def impedance_torque(
-    g, dph, q2, q3, J, x, y, z, vx, vy, vz, xd, yd, zd, vxd, vyd, vzd, fd, nx, ny, nz
-):
+def impedance_torque(g, dph, T, J, meas, ref, nx, ny, nz):
     """tau = J_hat^T [K (X_0 - X) + D (Xdot_d - Xdot)] + G_hat(q) (module docstring).
 
-    ``n`` is the unit outward normal at X_d, ``J`` the estimated Jacobian (row-major 3x3).
+    ``meas``, ``ref`` as for :func:`~haptic_model.controllers.control_step`, ``T`` trig(q)
+    of the measured joint angles; ``n`` is the unit outward normal at X_d, ``J`` the
+    estimated Jacobian (row-major 3x3).
     """
+    x, y, z, vx, vy, vz = meas[6], meas[7], meas[8], meas[9], meas[10], meas[11]
+    xd, yd, zd, vxd, vyd, vzd, fd = ref
     x0, y0, z0 = rest_point(g, xd, yd, zd, fd, nx, ny, nz)
     k, d = g[IM_K], g[IM_D]
     fx = k * (x0 - x) + d * (vxd - vx)
     fy = k * (y0 - y) + d * (vyd - vy)
     fz = k * (z0 - z) + d * (vzd - vz)
-    _, g2, g3 = gravity3(dph, q2, q3)
+    _, g2, g3 = gravity3_t(dph, T)
     return (
         J[0] * fx + J[3] * fy + J[6] * fz,
         J[1] * fx + J[4] * fy + J[7] * fz + g2,

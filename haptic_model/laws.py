@@ -40,7 +40,7 @@ from .controllers import (
     control_step,
     phase_of,
 )
-from .device import DP_TAUMAX, jacobian9
+from .device import DP_TAUMAX, jacobian9_t
 from .hybrid import HY_SIZE, hybrid_torque
 from .impedance import IM_SIZE, impedance_torque
 from .jit import njit
@@ -61,72 +61,14 @@ def start_law(cs, law):
 
 
 @njit
-def law_step(
-    cp,
-    op,
-    dph,
-    cs,
-    t,
-    dt,
-    q1,
-    q2,
-    q3,
-    w1,
-    w2,
-    w3,
-    x,
-    y,
-    z,
-    vx,
-    vy,
-    vz,
-    xd,
-    yd,
-    zd,
-    vxd,
-    vyd,
-    vzd,
-    fd,
-    f_s,
-    surf,
-    surf_d,
-):
+def law_step(cp, op, dph, cs, t, dt, meas, T, ref, f_s, surf, surf_d):
     """One control step of the law ``cp[CP_LAW]``; same arguments and result as
     :func:`~haptic_model.controllers.control_step`: (tau1..3, alpha, phase)."""
     law = cp[CP_LAW]
     if cs[CS_LAW] != law:
         start_law(cs, law)
     if law <= LAW_CONSTANT:
-        return control_step(
-            cp,
-            op,
-            dph,
-            cs,
-            t,
-            dt,
-            q1,
-            q2,
-            q3,
-            w1,
-            w2,
-            w3,
-            x,
-            y,
-            z,
-            vx,
-            vy,
-            vz,
-            xd,
-            yd,
-            zd,
-            vxd,
-            vyd,
-            vzd,
-            fd,
-            f_s,
-            surf,
-            surf_d,
-        )
+        return control_step(cp, op, dph, cs, t, dt, meas, T, ref, f_s, surf, surf_d)
     phase = phase_of(op, surf[0])
     on_object = surf_d[0] <= cp[CP_LIFT]
     mode = 1.0 if (phase != PHASE_A and on_object) else 0.0
@@ -139,7 +81,8 @@ def law_step(
         cs[CS_IF] = 0.0
     cs[CS_MODE] = mode
     cs[CS_PHASE] = phase
-    Jh = jacobian9(dph, q1, q2, q3)
+    Jh = jacobian9_t(dph, T)
+    xd, yd, zd, vxd, vyd, vzd, fd = ref
     if law == LAW_HYBRID:
         if mode == 0.0 and on_object and fd > 0.0:  # approach: aim lift_band into the object
             push = cp[CP_LIFT]
@@ -150,23 +93,10 @@ def law_step(
             dph,
             mode,
             cs[CS_IF],
-            q1,
-            q2,
-            q3,
+            T,
             Jh,
-            x,
-            y,
-            z,
-            vx,
-            vy,
-            vz,
-            xd,
-            yd,
-            zd,
-            vxd,
-            vyd,
-            vzd,
-            fd,
+            meas,
+            (xd, yd, zd, vxd, vyd, vzd, fd),
             f_s,
             surf[1] / g,
             surf[2] / g,
@@ -177,22 +107,10 @@ def law_step(
         tau1, tau2, tau3 = impedance_torque(
             cp[CP_IM : CP_IM + IM_SIZE],
             dph,
-            q2,
-            q3,
+            T,
             Jh,
-            x,
-            y,
-            z,
-            vx,
-            vy,
-            vz,
-            xd,
-            yd,
-            zd,
-            vxd,
-            vyd,
-            vzd,
-            fd if on_object else 0.0,
+            meas,
+            (xd, yd, zd, vxd, vyd, vzd, fd if on_object else 0.0),
             ndx,
             ndy,
             ndz,

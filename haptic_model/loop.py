@@ -69,6 +69,7 @@ from .contact import (
     compliant_substeps,
     contact_terms,
     inverse_tip_inertia_trace,
+    mi_apply,
     rates_with,
 )
 from .controllers import CS_MODE, CS_T0
@@ -281,45 +282,71 @@ def tangential_velocity(g):
 
 
 @njit
-def slowest_on_segment(ax, ay, az, bx, by, bz):
-    """Distance from 0 to the segment a-b: the least tangential speed over a control period
-    when the tangential velocity goes from a to b along a straight line."""
+def slowest_point(ax, ay, az, bx, by, bz):
+    """The point of the segment a-b nearest 0: the slowest tangential velocity over a control
+    period when it goes from a to b along a straight line."""
     dx, dy, dz = bx - ax, by - ay, bz - az
     dd = dx * dx + dy * dy + dz * dz
     s = 0.0
     if dd > 0.0:
         s = min(1.0, max(0.0, -(ax * dx + ay * dy + az * dz) / dd))
-    px, py, pz = ax + s * dx, ay + s * dy, az + s * dz
+    return ax + s * dx, ay + s * dy, az + s * dz
+
+
+@njit
+def slowest_on_segment(ax, ay, az, bx, by, bz):
+    """Distance from 0 to the segment a-b: the least tangential speed over a control period
+    when the tangential velocity goes from a to b along a straight line."""
+    px, py, pz = slowest_point(ax, ay, az, bx, by, bz)
     return math.sqrt(px * px + py * py + pz * pz)
 
 
 @njit
-def stable_substeps(dp, op, tr, mi, f_r, v_t, in_band, dt, nsub):
+def inverse_inertia_along(J, mi, vx, vy, vz):
+    """l^T J M^-1 J^T l for l = v / |v| [1/kg]: the tip's inverse inertia along the sliding
+    direction (0 for v = 0: no direction, and no credit taken for one)."""
+    v2 = vx * vx + vy * vy + vz * vz
+    if v2 == 0.0:
+        return 0.0
+    u1 = J[0] * vx + J[3] * vy + J[6] * vz  # J^T v
+    u2 = J[1] * vx + J[4] * vy + J[7] * vz
+    u3 = J[2] * vx + J[5] * vy + J[8] * vz
+    a1, a2, a3 = mi_apply(mi, u1, u2, u3)
+    return (u1 * a1 + u2 * a2 + u3 * a3) / v2
+
+
+@njit
+def stable_substeps(dp, op, tr, tr_along, mi, f_r, v_t, in_band, dt, nsub):
     """RK4 sub-steps per control period that keep the stiff parts of the plant resolved.
 
     * Roughness (eq. 13): the friction mu f_r v_t / sqrt(|v_t|^2 + v_s^2) is, as a function
-      of the tip's tangential velocity, a damper of rate at most mu f_r / sqrt(|v_t|^2 + v_s^2)
-      (across the sliding direction; mu f_r v_s^2 / (...)^(3/2) along it), stiffest at rest
-      (mu f_r / v_s). Through the tip's inverse mass, bounded by trace(J M^-1 J^T), it is a
-      rate lambda_f; RK4 is stable to h lambda = 2.8, we ask h lambda_f <= 1 (for accuracy:
-      the tangent plane's largest eigenvalue in place of the trace, ~0.65 of it on the
-      texture preset, moves the engine from 3e-11 to 2e-9 m of the stiff reference from
-      rest). ``v_t`` is the least tangential speed over the period, ``f_r`` the largest
-      normal force expected.
+      of the tip's velocity, a damper K of rate k_c = mu f_r / s across the sliding
+      direction and k_l = mu f_r v_s^2 / s^3 along it (l), s = sqrt(|v_t|^2 + v_s^2):
+      stiffest at rest. Through the tip's inverse inertia A = J M^-1 J^T the velocity sees
+      the rate rho(A K) <= trace(K^1/2 A K^1/2), which with K taken k_c along the normal too
+      is k_c (trace A - l^T A l) + k_l l^T A l = k_c (trace A - l^T A l |v_t|^2 / s^2):
+      k_c trace A at rest, less the along-direction's share while sliding. RK4 is stable to
+      h lambda = 2.8; we ask h lambda_f <= 1. Tighter bounds were measured and rejected:
+      the tangent plane's largest eigenvalue at rest (~0.65 of the trace on the texture
+      preset) moved the engine from 3e-11 to 2e-9 m of the stiff reference from rest, and
+      dropping the normal's share while sliding (K is 0 along n) to 2.2e-9 m.
+      ``v_t`` is the least tangential speed over the period, ``tr_along`` l^T A l there
+      (:func:`inverse_inertia_along`), ``f_r`` the largest normal force expected.
     * The object's normal dynamics (eq. 6) m phi'' + b phi' + k phi = 0 imposed in contact:
       roots of m s^2 + b s + k, asked h |s| <= 0.5 while in the contact band.
     * A compliant object (docs/model.md §6): the tip's least mass 1 / trace(J M^-1 J^T) on the
       Kelvin-Voigt spring-damper, :func:`contact.compliant_substeps`, while in the band.
     * Coulomb joint friction Fc tanh(qd / v): at rest a damper Fc / v on M_ii, h rate <= 1.
 
-    ``tr`` is :func:`contact.inverse_tip_inertia_trace` and ``mi`` M^-1
+    ``tr`` is trace(A) (:func:`contact.inverse_tip_inertia_trace`) and ``mi`` M^-1
     (:func:`contact.inverse_mass`) at the state. Returns max(nsub, that count), at most 256.
     """
     need = 0.0
     mu = op[OP_MU]
     if mu != 0.0 and f_r > 0.0 and in_band:
         vs = op[OP_VSLIP]
-        need = dt * mu * f_r / math.sqrt(v_t * v_t + vs * vs) * tr
+        s2 = v_t * v_t + vs * vs
+        need = dt * mu * f_r / math.sqrt(s2) * (tr - tr_along * (v_t * v_t / s2))
     if op[OP_MODEL] == 1.0:
         if in_band:
             need = max(need, float(compliant_substeps(op, 1.0 / tr, dt, 0)))
@@ -339,33 +366,12 @@ def stable_substeps(dp, op, tr, mi, f_r, v_t, in_band, dt, nsub):
 
 
 @njit
-def integrate_station(
-    dp,
-    op,
-    kind,
-    sp,
-    grid,
-    t,
-    dt,
-    nsub,
-    nswitch,
-    q1,
-    q2,
-    q3,
-    w1,
-    w2,
-    w3,
-    t1,
-    t2,
-    t3,
-    g,
-    f_est,
-    t_next,
-):
+def integrate_station(dp, op, kind, sp, grid, t, dt, nsub, nswitch, y, tau, g, f_est, t_next):
     """One control period of one station with tau held: RK4 in as few sub-steps as the plant
     allows (:func:`stable_substeps`), checked after the step and redone finer when needed.
 
-    ``g`` is the :func:`station_geometry` at the start state, ``f_est`` the normal force the
+    ``y`` = (q1..3, qd1..3) is the start state, ``tau`` = (tau1..3) the torque held,
+    ``g`` the :func:`station_geometry` at the start state, ``f_est`` the normal force the
     caller expects (sensor or demand), ``t_next`` the next control instant (the time of the
     returned geometry: the next step's first stage uses it as it is). The period is redone
     from its start when the state it ended in asks for more sub-steps than were used: the
@@ -375,15 +381,28 @@ def integrate_station(
     Returns (q, qd at t + dt, rates at the start, rates at t + dt under the same tau, the
     geometry at t + dt, RK4 sub-steps done, a redone period's included).
     """
+    q1, q2, q3, w1, w2, w3 = y
+    t1, t2, t3 = tau
     a = rates_at(g, t1, t2, t3)
     eps = op[OP_EPS]
     band0 = g[4][0] <= eps
     f0 = max(f_est, a[3])
-    ax, ay, az = tangential_velocity(g)
-    v0 = math.sqrt(ax * ax + ay * ay + az * az)
+    # the sliding speed and the tip's inverse inertia matter only with friction or the
+    # compliant object (stable_substeps reads them there alone)
+    rough = op[OP_MU] != 0.0
+    ax, ay, az, v0 = 0.0, 0.0, 0.0, 0.0
+    if rough:
+        ax, ay, az = tangential_velocity(g)
+        v0 = math.sqrt(ax * ax + ay * ay + az * az)
     mi0 = g[6][0]
-    tr0 = inverse_tip_inertia_trace(jacobian9_t(dp, g[0]), mi0)
-    ns = stable_substeps(dp, op, tr0, mi0, f0, v0, band0, dt, nsub)
+    tr0, tl0 = 0.0, 0.0
+    J0 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # J(q), formed only when needed
+    if rough or op[OP_MODEL] == 1.0:
+        J0 = jacobian9_t(dp, g[0])
+        tr0 = inverse_tip_inertia_trace(J0, mi0)
+        if rough:
+            tl0 = inverse_inertia_along(J0, mi0, ax, ay, az)
+    ns = stable_substeps(dp, op, tr0, tl0, mi0, f0, v0, band0, dt, nsub)
     work = 0
     for attempt in range(2):
         work += ns
@@ -394,10 +413,20 @@ def integrate_station(
         r1 = rates_at(g1, t1, t2, t3)
         if attempt == 1:
             break
-        bx, by, bz = tangential_velocity(g1)
-        v_low = slowest_on_segment(ax, ay, az, bx, by, bz)
+        v_low, tl = 0.0, 0.0
+        if rough:
+            bx, by, bz = tangential_velocity(g1)
+            px, py, pz = slowest_point(ax, ay, az, bx, by, bz)
+            v_low = math.sqrt(px * px + py * py + pz * pz)
+            # the least along-direction inertia of the period's directions (start, slowest,
+            # end): the bound holds whichever way the tip slides in between
+            tl = min(
+                tl0,
+                inverse_inertia_along(J0, mi0, px, py, pz),
+                inverse_inertia_along(J0, mi0, bx, by, bz),
+            )
         band = band0 or g1[4][0] <= eps
-        need = stable_substeps(dp, op, tr0, mi0, max(f0, r1[3]), v_low, band, dt, nsub)
+        need = stable_substeps(dp, op, tr0, tl, mi0, max(f0, r1[3]), v_low, band, dt, nsub)
         if (a[3] > 0.0) != (r1[3] > 0.0):
             need = max(need, nswitch)
         if need <= ns:
@@ -532,15 +561,8 @@ def run_loop(n, dt, nsub, remote, ref, local, state):
                 dt,
                 nsub,
                 NSUB_SWITCH,
-                l1,
-                l2,
-                l3,
-                v1,
-                v2,
-                v3,
-                ht1,
-                ht2,
-                ht3,
+                (l1, l2, l3, v1, v2, v3),
+                (ht1, ht2, ht3),
                 gl,
                 f_est,
                 (k + 1) * dt,
@@ -574,8 +596,7 @@ def run_loop(n, dt, nsub, remote, ref, local, state):
         w1, w2, w3 = st[ST_W], st[ST_W + 1], st[ST_W + 2]
         # the true state's trig, tip and surface: the geometry g the last step ended in
         T, x, y, z, surf = g[0], g[1], g[2], g[3], g[4]
-        J = jacobian9_t(dp, T)
-        vx, vy, vz = tip_velocity(J, w1, w2, w3)
+        vx, vy, vz = g[6][18], g[6][19], g[6][20]  # J qd, from the contact terms
         surf_d = surface_eval(kind, sp, grid, xd, yd, zd)
         sc = sense_and_control(
             cp,
@@ -589,27 +610,11 @@ def run_loop(n, dt, nsub, remote, ref, local, state):
             k,
             t,
             dt,
-            q1,
-            q2,
-            q3,
-            w1,
-            w2,
-            w3,
-            x,
-            y,
-            z,
-            vx,
-            vy,
-            vz,
-            surf,
-            xd,
-            yd,
-            zd,
-            vxd,
-            vyd,
-            vzd,
-            fd,
+            (q1, q2, q3, w1, w2, w3, x, y, z, vx, vy, vz),
+            T,
+            (xd, yd, zd, vxd, vyd, vzd, fd),
             st[ST_FS],
+            surf,
             surf_d,
         )
         tau1, tau2, tau3, alpha, phase = sc[0], sc[1], sc[2], sc[3], sc[4]
@@ -626,15 +631,8 @@ def run_loop(n, dt, nsub, remote, ref, local, state):
             dt,
             nsub,
             NSUB_SWITCH,
-            st[ST_Q],
-            st[ST_Q + 1],
-            st[ST_Q + 2],
-            st[ST_W],
-            st[ST_W + 1],
-            st[ST_W + 2],
-            tau1,
-            tau2,
-            tau3,
+            (q1, q2, q3, w1, w2, w3),
+            (tau1, tau2, tau3),
             g,
             max(st[ST_FS], fd),
             (k + 1) * dt,

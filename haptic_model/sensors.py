@@ -37,7 +37,7 @@ from __future__ import annotations
 import math
 
 from .controllers import CP_SIZE, CS_PHASE
-from .device import fk, jacobian9, tip_velocity
+from .device import fk_t, jacobian9_t, tip_velocity, trig
 from .jit import njit
 from .laws import CS_LAWS_SIZE, law_step
 from .surfaces import surface_eval
@@ -114,77 +114,20 @@ def dac(cp, tau):
 
 @njit
 def sense_and_control(
-    cp,
-    op,
-    dp,
-    dph,
-    kind,
-    sp,
-    grid,
-    cs,
-    k,
-    t,
-    dt,
-    q1,
-    q2,
-    q3,
-    w1,
-    w2,
-    w3,
-    x,
-    y,
-    z,
-    vx,
-    vy,
-    vz,
-    surf,
-    xd,
-    yd,
-    zd,
-    vxd,
-    vyd,
-    vzd,
-    fd,
-    f_true,
-    surf_d,
+    cp, op, dp, dph, kind, sp, grid, cs, k, t, dt, meas, T, ref, f_true, surf, surf_d
 ):
     """The sensors and the law of one control step k; returns (tau1..3, alpha, phase,
     q_s1..3, qd_s1..3, f_s): the torque to apply over [t, t + dt] and what the controller saw.
 
-    ``q, w, x, v, surf`` are the true state (``surf`` at the true tip), ``f_true`` the true
+    ``meas`` = (q1..3, qd1..3, x, y, z, xdot1..3) is the true state, ``T`` = trig(q) and
+    ``surf`` the surface at the true tip, ``ref`` = (X_d, Xdot_d, f_d), ``f_true`` the true
     contact force before this step. With every imperfection off this is exactly
     :func:`~haptic_model.laws.law_step` on the true values.
     """
+    q1, q2, q3, w1, w2, w3 = meas[0], meas[1], meas[2], meas[3], meas[4], meas[5]
     if cp[SN_ON] == 0.0:
         tau1, tau2, tau3, alpha, phase = law_step(
-            cp,
-            op,
-            dph,
-            cs,
-            t,
-            dt,
-            q1,
-            q2,
-            q3,
-            w1,
-            w2,
-            w3,
-            x,
-            y,
-            z,
-            vx,
-            vy,
-            vz,
-            xd,
-            yd,
-            zd,
-            vxd,
-            vyd,
-            vzd,
-            fd,
-            f_true,
-            surf,
-            surf_d,
+            cp, op, dph, cs, t, dt, meas, T, ref, f_true, surf, surf_d
         )
         return tau1, tau2, tau3, alpha, float(phase), q1, q2, q3, w1, w2, w3, f_true
     n = int(cp[SN_NCTL])
@@ -217,41 +160,15 @@ def sense_and_control(
         cs[CSN_WS], cs[CSN_WS + 1], cs[CSN_WS + 2] = v1, v2, v3
         cs[CSN_FS] = f_s
         if res == 0.0 and cp[SN_VA] == 0.0:  # exact joints: reuse the true kinematics
-            xs, ys, zs, vxs, vys, vzs, surf_s = x, y, z, vx, vy, vz, surf
+            meas_s, T_s, surf_s = meas, T, surf
         else:
-            xs, ys, zs = fk(dp, s1, s2, s3)
-            J = jacobian9(dp, s1, s2, s3)
-            vxs, vys, vzs = tip_velocity(J, v1, v2, v3)
+            T_s = trig(s1, s2, s3)
+            xs, ys, zs = fk_t(dp, T_s)
+            vxs, vys, vzs = tip_velocity(jacobian9_t(dp, T_s), v1, v2, v3)
+            meas_s = (s1, s2, s3, v1, v2, v3, xs, ys, zs, vxs, vys, vzs)
             surf_s = surface_eval(kind, sp, grid, xs, ys, zs)
         tau1, tau2, tau3, alpha, phase = law_step(
-            cp,
-            op,
-            dph,
-            cs,
-            t,
-            tc,
-            s1,
-            s2,
-            s3,
-            v1,
-            v2,
-            v3,
-            xs,
-            ys,
-            zs,
-            vxs,
-            vys,
-            vzs,
-            xd,
-            yd,
-            zd,
-            vxd,
-            vyd,
-            vzd,
-            fd,
-            f_s,
-            surf_s,
-            surf_d,
+            cp, op, dph, cs, t, tc, meas_s, T_s, ref, f_s, surf_s, surf_d
         )
         cs[CSN_TAU], cs[CSN_TAU + 1], cs[CSN_TAU + 2] = dac(cp, tau1), dac(cp, tau2), dac(cp, tau3)
         cs[CSN_ALPHA] = alpha

@@ -30,7 +30,7 @@ from haptic_model.controllers import (
     ControllerParams,
     control_step,
 )
-from haptic_model.device import DP_L1, DP_L2, DP_TAUMAX, DeviceParams, Phantom
+from haptic_model.device import DP_L1, DP_L2, DP_TAUMAX, DeviceParams, Phantom, trig
 from haptic_model.surfaces import Plane, Sphere, Wavy
 from haptic_model.tbg import TBGParams
 
@@ -179,13 +179,9 @@ def run_both(dev, gains, tbg, obj, err, c, cs):
         cs_k,
         c["t"],
         c["dt"],
-        *c["q"],
-        *c["qd"],
-        *c["x"],
-        *c["xdot"],
-        *c["X_d"],
-        *c["Xdot_d"],
-        c["f_d"],
+        (*c["q"], *c["qd"], *c["x"], *c["xdot"]),
+        trig(*c["q"]),
+        (*c["X_d"], *c["Xdot_d"], c["f_d"]),
         c["f_s"],
         c["surf"],
         c["surf_d"],

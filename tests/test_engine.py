@@ -157,7 +157,15 @@ def test_reference_rejects_guided_configuration():
 
 @pytest.fixture(scope="module")
 def texture_reference():
-    return simulate_reference(load_preset("texture"), duration=0.2)
+    """0.5 s of the texture preset by the stiff reference: from rest (the first 0.2 s, where
+    the friction is stiffest) into sliding along the circle. The reference integrates each
+    control period on its own, so its first rows are those of a shorter run."""
+    return simulate_reference(load_preset("texture"), duration=0.5)
+
+
+def first(run, n: int) -> dict:
+    """The first n rows of the columns the texture tests compare."""
+    return {c: run[c][:n] for c in ("x", "y", "z", "f_T", "f_r")}
 
 
 @pytest.mark.slow
@@ -169,7 +177,7 @@ def test_engine_matches_reference_with_roughness_from_rest(texture_reference):
     engine now adds sub-steps where the friction needs them (loop.stable_substeps, from the
     slowest tangential speed over the period). Measured: tip 2.7e-11 m, f_T 9e-8 N.
     """
-    ref = texture_reference
+    ref = first(texture_reference, 200)
     run = simulate(load_preset("texture"), duration=0.2)
     dpos = float(np.max(np.linalg.norm(tip(run) - tip(ref), axis=1)))
     dft = float(np.max(np.abs(run["f_T"] - ref["f_T"])))
@@ -185,8 +193,9 @@ def test_friction_sub_steps_from_the_slowest_sliding_speed_keep_engine_within_1n
     slowest tangential speed of the period, h lambda <= 1: measured 2.7e-11 m from the
     reference (the old worst-case count, mu f_r / v_s always: 8e-12 m). The same rule at
     h lambda <= 3 gives 2.1e-9 m, the speed taken 10x too high 1.0e-8 m, no friction
-    sub-steps 5.3e-6 m: all beyond this bound."""
-    ref = texture_reference
+    sub-steps 5.3e-6 m: all beyond this bound. (Measured 1.2e-10 m since the count takes
+    credit for the sliding direction: the next test.)"""
+    ref = first(texture_reference, 200)
     run = simulate(load_preset("texture"), duration=0.2)
     dpos = float(np.max(np.linalg.norm(tip(run) - tip(ref), axis=1)))
     assert dpos <= 1e-9, f"tip position differs by {dpos:.3g} m"
@@ -199,11 +208,36 @@ def test_engine_converges_to_reference_with_roughness_when_sub_steps_resolve_fri
 ):
     """Same as above with 8 sub-steps (h lambda ~ 1.3-2): agreement to 1e-9 m (measured 9e-11 m),
     which shows that the reference's roughness and texture are the engine's model."""
-    ref = texture_reference
+    ref = first(texture_reference, 200)
     run = simulate(load_preset("texture", overrides=["sim.substeps=8"]), duration=0.2)
     assert np.max(np.linalg.norm(tip(run) - tip(ref), axis=1)) <= 1e-9
     assert np.max(np.abs(run["f_T"] - ref["f_T"])) <= 1e-4
     assert np.max(np.abs(run["f_r"] - ref["f_r"])) <= 1e-4
+
+
+@pytest.mark.slow
+def test_sliding_friction_in_one_sub_step_keeps_engine_within_2_5nm_of_reference(
+    texture_reference,
+):
+    """While the tip slides (after 0.25 s) the friction's rate along the sliding direction is
+    k_l = mu f_r v_s^2 / s^3, far below the across rate mu f_r / s, and the sub-step count
+    takes credit for it (loop.stable_substeps: trace A - l^T A l |v_t|^2 / s^2 in place of
+    trace A): one RK4 step a period here, where the trace alone asked 1.32 on average. The
+    engine stays within 2.5 nm of the stiff reference over the 0.5 s (measured 1.75e-9 m;
+    1.16e-9 m with the trace alone; 3.8e-9 m over 0.6 s if the normal's share is dropped
+    too)."""
+    ref = texture_reference
+    cfg = load_preset("texture")
+    eng = Engine(cfg)
+    eng.step(250)
+    before = eng.substeps_done
+    eng.step(250)
+    assert (eng.substeps_done - before) / 250 == 1.0
+    run = simulate(cfg, duration=0.5)
+    dpos = float(np.max(np.linalg.norm(tip(run) - tip(ref), axis=1)))
+    assert dpos <= 2.5e-9, f"tip position differs by {dpos:.3g} m"
+    assert np.max(np.abs(run["f_T"] - ref["f_T"])) <= 1e-6
+    assert np.max(np.abs(run["f_r"] - ref["f_r"])) <= 2e-6
 
 
 # ----------------------------------------------------------------------------- CSV

@@ -17,10 +17,16 @@ import numpy as np
 import pytest
 
 from haptic_model import ObjectParams, Phantom, Plane, load_preset
-from haptic_model.contact import contact_force_eq9, contact_terms, rates_with
-from haptic_model.device import trig
+from haptic_model.contact import (
+    contact_force_eq9,
+    contact_terms,
+    inverse_mass,
+    inverse_tip_inertia_trace,
+    rates_with,
+)
+from haptic_model.device import jacobian9_t, mass4_t, trig
 from haptic_model.engine import Engine
-from haptic_model.loop import small_sincos, trig_shift
+from haptic_model.loop import inverse_inertia_along, small_sincos, stable_substeps, trig_shift
 
 SEED = 20261216
 
@@ -93,7 +99,7 @@ def test_sub_step_count_is_one_per_control_step_without_stiff_parts():
 def test_sub_step_count_rises_where_friction_near_rest_is_stiff():
     """The texture preset starts at rest on its way to a rough surface: the periods after the
     touch, with the tip slow and the friction stiff, need several sub-steps; once sliding
-    each period needs about two."""
+    each period needs one or a few."""
     eng = Engine(load_preset("texture"))
     eng.step(1000)
     early = eng.substeps_done
@@ -103,3 +109,51 @@ def test_sub_step_count_rises_where_friction_near_rest_is_stiff():
     assert 2000 <= sliding < early * 2
     eng.reset()
     assert eng.substeps_done == 0
+
+
+def test_friction_sub_steps_bound_the_frictions_true_rate_and_equal_the_trace_at_rest():
+    """The smoothed friction f_T = -mu f_r P v / s, s = sqrt(|P v|^2 + v_s^2) (P the tangent
+    projector), makes the tip velocity's dynamics v' = -A K v locally, A = J M^-1 J^T and
+    K = mu f_r (P / s - P v v^T P / s^3) its Jacobian. At random states and sliding speeds
+    (numpy, eigenvalues of A K): the count stable_substeps gives is never below
+    dt rho(A K) (the bound holds), at rest it is the whole trace's dt mu f_r trace(A) / v_s,
+    and at speed it is below the trace's. dt is taken large so that the count (a ceiling)
+    resolves the rate to 1 %; the object's own dynamics are switched off (k = b = 0)."""
+    dev = Phantom()
+    obj = ObjectParams(m=0.1, b=0.0, k=0.0, mu=0.3, slip_velocity=5e-3).pack()
+    n = np.array([0.0, 0.0, 1.0])
+    P = np.eye(3) - np.outer(n, n)
+    rng = np.random.default_rng(SEED)
+    f_r, vs = 2.0, 5e-3
+    credited = 0
+    for _ in range(200):
+        x = np.array([0.16, 0.0, -0.10]) + rng.uniform(-0.05, 0.05, 3) * [1, 1, 0.5]
+        q = dev.inverse_kinematics(x)
+        T = trig(*q)
+        J9 = jacobian9_t(dev.dp, T)
+        mi = inverse_mass(*mass4_t(dev.dp, T))
+        J = np.array(J9).reshape(3, 3)
+        A = J @ np.linalg.inv(dev.mass_matrix(q)) @ J.T
+        tr = inverse_tip_inertia_trace(J9, mi)
+        assert tr == pytest.approx(np.trace(A), rel=1e-12)
+        speed = rng.choice([0.0, 5e-4, 1e-3, 5e-3, 0.03, 0.2])
+        d = P @ rng.normal(size=3)
+        if rng.random() < 0.5:  # the worst direction: the lightest in the tangent plane
+            w, V = np.linalg.eigh(P @ A @ P)
+            d = V[:, -1]
+        v = speed * d / np.linalg.norm(d)
+        s = math.sqrt(speed * speed + vs * vs)
+        K = 0.3 * f_r * (P / s - np.outer(P @ v, P @ v) / s**3)
+        rho = float(np.max(np.abs(np.linalg.eigvals(A @ K))))
+        tl = inverse_inertia_along(J9, mi, *v)
+        if speed > 0.0:
+            assert tl == pytest.approx(v @ A @ v / (v @ v), rel=1e-12)
+        dt = 99.5 / (0.3 * f_r / s * tr)  # the trace alone: 99.5, counted 100
+        count = stable_substeps(dev.dp, obj, tr, tl, mi, f_r, speed, True, dt, 0)
+        assert count >= dt * rho * (1 - 1e-12)
+        if speed == 0.0:
+            assert count == 100
+        else:
+            assert count <= 100
+            credited += count < 99
+    assert credited >= 40  # sliding fast, the along-direction share is taken off

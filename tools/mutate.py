@@ -88,7 +88,7 @@ MUTANTS = [
     Mutant(
         "C4",
         "haptic_model/controllers.py",
-        " + cp[CP_G2] * (sgn(cp, sqf) + cp[CP_ETA] * cs[CS_SIGF])) / N",
+        " + cp[CP_G2] * (sg_f + cp[CP_ETA] * cs[CS_SIGF])) / N",
         ") / N",
         "gamma_2 term of eq. 19 deleted",
     ),
@@ -228,6 +228,23 @@ MUTANTS = [
         "    b1, b2, b3 = mi_apply(mi, r1 - jp1 * tex_n, r2 - jp2 * tex_n, r3 - jp3 * tex_n)",
         "    b1, b2, b3 = mi_apply(mi, r1, r2, r3)",
         "texture (eq. 14) dropped from the multiplier's torque",
+    ),
+    # --- loop.py: the friction's sub-steps (stable_substeps): the fast tier's bound test
+    # (test_step_kernels) catches both; of the slow tier's reference tests only L5
+    # (python tools/mutate.py --only L4 L5 --tests tests/test_engine.py -m "" -- -k friction)
+    Mutant(
+        "L4",
+        "haptic_model/loop.py",
+        "* (tr - tr_along * (v_t * v_t / s2))",
+        "* (tr - tr_along)",
+        "the sliding direction's credit taken at every speed, near rest too",
+    ),
+    Mutant(
+        "L5",
+        "haptic_model/loop.py",
+        "* (tr - tr_along * (v_t * v_t / s2))",
+        "* (tr + tr_along * (v_t * v_t / s2))",
+        "sign of the sliding direction's credit (more sub-steps than the bound asks)",
     ),
 ]
 
