@@ -50,6 +50,7 @@ from haptic_model.config import LabConfig
 from haptic_model.presets import load_preset
 
 from .simthread import SimThread
+from .tab_view import CAMERA_KEY, TabView
 
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 FPS = 20.0  # scene frames per second (while a tab is connected)
@@ -57,7 +58,6 @@ TRAIL_EVERY = 2  # frames per trail / live path update (10 Hz)
 PLOT_EVERY = 4  # frames per plot update (5 Hz)
 STATUS_EVERY = 5  # frames per status check (4 Hz; sent only when its text changes)
 IDLE_WAIT = 0.5  # [s] the drawing loop's wait while no tab is connected
-CAMERA_KEY = "haptic-lab-camera"  # the tab's localStorage key of its last view
 
 
 def _last_seconds(w: dict, seconds: float) -> dict:
@@ -118,7 +118,7 @@ class Lab:
         self._plotted_t = math.nan  # the log time the plots show (drawing loop)
         self._stop = threading.Event()
         self._clients_changed = threading.Event()  # wakes the idle drawing loop
-        self._saved_camera: dict[int, str] = {}  # client id -> last view saved (callbacks)
+        self._tab_views: dict[int, TabView] = {}  # client id -> its view memory
         server.on_client_connect(self._on_connect)
         server.on_client_disconnect(self._on_disconnect)
         self._frame_times: deque = deque(maxlen=300)
@@ -259,45 +259,32 @@ class Lab:
         """A tab connected (viser's thread pool): wake the drawing loop, put back the view
         this browser last had (its localStorage) and keep saving it as it changes.
 
-        The view is saved only once the restore is done (the tab's first reports are the
-        initial camera, which must not overwrite the view being restored). The browser
-        answers the storage request only after it has applied the scene, so this may take
-        a while on a slow machine; nothing else waits for it."""
+        The tab's camera reports go to its :class:`~app.tab_view.TabView` in the order they
+        came (an async callback runs in the server's event loop). The browser answers the
+        storage request once it has applied the messages sent before it, but it moves its
+        own camera to the initial view later still (see :mod:`app.tab_view`), so this may
+        take a while on a slow machine; nothing else waits for it."""
         self._clients_changed.set()
         self._plotted_t = math.nan  # the new tab gets fresh plots at the next plot frame
-        cid = client.client_id
-        client.camera.on_update(lambda cam, c=client: self._save_camera(c, cam))
+        init = self.server.initial_camera
+        tab = TabView(client, {"position": init.position, "look_at": init.look_at})
+        self._tab_views[client.client_id] = tab
+
+        async def on_camera(cam) -> None:
+            tab.report(cam)
+
+        client.camera.on_update(on_camera)
         saved = None
         with contextlib.suppress(Exception):  # an old browser, no storage, a tab closed
             saved = client.local_storage.get_item(CAMERA_KEY, timeout=4 * 60.0)
-        if saved:
-            with contextlib.suppress(Exception):
-                view = json.loads(saved)
-                cam = client.camera
-                with client.atomic():  # position first: setting it moves look_at along
-                    cam.up_direction = tuple(float(v) for v in view["up"])
-                    cam.position = tuple(float(v) for v in view["position"])
-                    cam.look_at = tuple(float(v) for v in view["look_at"])
-        self._saved_camera[cid] = saved or ""  # from now on, changes of the view are saved
+        tab.restore(saved)
 
-    def _save_camera(self, client, cam) -> None:
-        last = self._saved_camera.get(client.client_id)
-        if last is None:
-            return  # restoring (or gone)
-        view = json.dumps(
-            {
-                "position": [round(float(v), 6) for v in cam.position],
-                "look_at": [round(float(v), 6) for v in cam.look_at],
-                "up": [round(float(v), 6) for v in cam.up_direction],
-            }
-        )
-        if view != last:
-            self._saved_camera[client.client_id] = view
-            with contextlib.suppress(Exception):
-                client.local_storage.set_item(CAMERA_KEY, view)
+    def tab_view(self, client_id: int) -> TabView | None:
+        """The view memory of the connected tab ``client_id`` (None once it is gone)."""
+        return self._tab_views.get(client_id)
 
     def _on_disconnect(self, client) -> None:
-        self._saved_camera.pop(client.client_id, None)
+        self._tab_views.pop(client.client_id, None)
         self._clients_changed.set()
 
     # ------------------------------------------------------------------ stopping

@@ -4,6 +4,7 @@ software; every wait is generous (a wait ends as soon as its condition holds).""
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -13,6 +14,7 @@ from labtools import ARGS, CHROMIUM, PATIENCE, wait_for
 
 from haptic_lab.scene import ARROW_OFFSET
 from haptic_lab.server import Lab
+from haptic_lab.tab_view import CAMERA_KEY
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(1200)]
 PAGE_TIMEOUT = 240_000  # [ms] for each Playwright action
@@ -109,7 +111,44 @@ def test_three_tabs_of_one_browser_all_get_controls(lab, browser):
         context.close()
 
 
+# What the page shows: its camera's position and orbit target, in viser's world frame.
+SHOWN = """() => {
+  const m = window.__viserMutable;
+  if (!m || !m.camera || !m.cameraControl || !m.nodeRefFromName[""]) return null;
+  const root = m.nodeRefFromName[""];
+  root.updateWorldMatrix(true, false);
+  const p = root.worldToLocal(m.camera.position.clone());
+  const t = root.worldToLocal(m.cameraControl.getTarget(m.camera.position.clone()));
+  return {position: [p.x, p.y, p.z], look_at: [t.x, t.y, t.z]};
+}"""
+# The view the browser keeps for the lab (viser prefixes its localStorage keys).
+STORED = """(key) => {
+  for (const [k, v] of Object.entries(localStorage)) if (k.endsWith(key)) return v;
+  return null;
+}"""
+
+
+def is_view(v, view, atol=2e-3) -> bool:
+    """True when ``v`` (a dict with position and look_at, or None) is the view ``view``."""
+    return (
+        v is not None
+        and np.allclose(v["position"], view[0], atol=atol)
+        and np.allclose(v["look_at"], view[1], atol=atol)
+    )
+
+
+def shows(page, view) -> bool:
+    return is_view(page.evaluate(SHOWN), view)
+
+
+def stores(page, view) -> bool:
+    text = page.evaluate(STORED, CAMERA_KEY)
+    return text is not None and is_view(json.loads(text), view)
+
+
 def test_a_reload_restores_the_view(lab, browser):
+    """The user's view (moved away from the initial one) is what the reloaded page shows,
+    what its tab reports, and what stays stored once the page has settled."""
     context = browser.new_context(viewport={"width": 900, "height": 650})
     try:
         page = open_tab(context, lab.url)
@@ -118,26 +157,20 @@ def test_a_reload_restores_the_view(lab, browser):
         (client,) = lab.server.get_clients().values()
         view = np.array([0.31, -0.52, 0.27]), np.array([0.10, 0.02, -0.08])
         wait_for(
-            lambda: lab._saved_camera.get(client.client_id) is not None,
+            lambda: lab.tab_view(client.client_id).settled,
             timeout=4 * PATIENCE,
-            what="the tab's view to be restored (none saved)",
+            what="the tab's view memory to be ready (none stored)",
+        )
+        init = lab.server.initial_camera
+        wait_for(
+            lambda: shows(page, (init.position, init.look_at)),
+            timeout=4 * PATIENCE,
+            what="the page to have moved itself to the initial view (its start-up)",
         )
         client.camera.position = tuple(view[0])  # as if the user had moved the view
         client.camera.look_at = tuple(view[1])  # (setting the position moves look_at)
-        wait_for(
-            lambda: (
-                np.allclose(client.camera.position, view[0], atol=1e-3)
-                and np.allclose(client.camera.look_at, view[1], atol=1e-3)
-            ),
-            what="the tab to report the new view",
-        )
-        wait_for(
-            lambda: (
-                '"position"'
-                in page.evaluate("() => Object.entries(localStorage).map(e => e[1]).join(' ')")
-            ),
-            what="the view saved in the browser",
-        )
+        wait_for(lambda: shows(page, view), timeout=4 * PATIENCE, what="the page to show it")
+        wait_for(lambda: stores(page, view), timeout=4 * PATIENCE, what="the view stored")
         before = set(lab.server.get_clients())
         page.reload()
         page.get_by_text(CONTROLS, exact=True).first.wait_for()
@@ -149,12 +182,18 @@ def test_a_reload_restores_the_view(lab, browser):
         wait_for(lambda: new_client() is not None, what="the reloaded tab to connect")
         c = new_client()
         wait_for(
+            lambda: lab.tab_view(c.client_id).settled,
+            timeout=4 * PATIENCE,
+            what="the reloaded tab to show the restored view",
+        )
+        wait_for(
             lambda: (
-                np.allclose(c.camera.position, view[0], atol=2e-3)
-                and np.allclose(c.camera.look_at, view[1], atol=2e-3)
+                shows(page, view)
+                and is_view({"position": c.camera.position, "look_at": c.camera.look_at}, view)
             ),
             timeout=4 * PATIENCE,
             what="the reloaded tab to show the view it had",
         )
+        assert stores(page, view), page.evaluate(STORED, CAMERA_KEY)
     finally:
         context.close()
