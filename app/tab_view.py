@@ -104,8 +104,8 @@ class TabView:
 
     def report(self, cam) -> None:
         """The tab reported its camera ``cam`` (called in the order the reports came)."""
-        view = view_of(cam)
-        with self._lock:
+        with self._lock:  # (read under the lock: never half of a restore's setters)
+            view = view_of(cam)
             if self.stage == ASKING:
                 return  # the browser's own start-up views: nothing is known yet
             if self.stage in (RESTORING, GUARDING):
