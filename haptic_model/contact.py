@@ -206,7 +206,7 @@ def check_compliant_step(obj: ObjectParams, h: float, where: str = "object") -> 
             )
 
 
-@njit
+@njit(from_python=True)
 def texture_value(op, t, x, y, z):
     """Texture force T of eq. (14) [N]: Amp (sin(2 pi f t) + 1), or its spatial version."""
     kind = op[OP_TEX]

@@ -247,7 +247,7 @@ class DeviceParams:
 # ----------------------------------------------------------------------------- kernels
 
 
-@njit
+@njit(from_python=True)
 def trig(q1, q2, q3):
     """(cos q1, sin q1, cos q2, sin q2, cos q3, sin q3): computed once, shared by the kernels."""
     return math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2), math.cos(q3), math.sin(q3)
@@ -262,7 +262,7 @@ def fk_t(dp, T):
     return r * c1, r * s1, l1 * s2 - l2 * c3
 
 
-@njit
+@njit(from_python=True)
 def fk(dp, q1, q2, q3):
     """Forward kinematics x(q) of the stylus tip in the world frame [m]."""
     return fk_t(dp, trig(q1, q2, q3))
@@ -287,7 +287,7 @@ def jacobian9_t(dp, T):
     )
 
 
-@njit
+@njit(from_python=True)
 def jacobian9(dp, q1, q2, q3):
     """Analytic Jacobian J(q) = dx/dq, row-major 9-tuple."""
     return jacobian9_t(dp, trig(q1, q2, q3))
@@ -317,7 +317,7 @@ def jdot_qdot_t(dp, T, w1, w2, w3):
     return ax, ay, az
 
 
-@njit
+@njit(from_python=True)
 def jdot_qdot(dp, q1, q2, q3, w1, w2, w3):
     """J'(q, qd) qd [m/s^2]."""
     return jdot_qdot_t(dp, trig(q1, q2, q3), w1, w2, w3)
@@ -337,13 +337,13 @@ def mass4_t(dp, T):
     return m11, dp[DP_M22], m23, dp[DP_M33]
 
 
-@njit
+@njit(from_python=True)
 def mass4(dp, q2, q3):
     """Inertia matrix M(q) of eq. (1): (M11, M22, M23, M33)."""
     return mass4_t(dp, trig(0.0, q2, q3))
 
 
-@njit
+@njit(from_python=True)
 def christoffel_terms(dp, T):
     """(dM11/dq2, dM11/dq3, K/2 cos(q2 - q3)): every Christoffel symbol of M is one of them."""
     _, _, c2, s2, c3, s3 = T
@@ -372,13 +372,13 @@ def gravity3_t(dp, T):
     return 0.0, dp[DP_G2] * T[2], dp[DP_G3] * T[5]
 
 
-@njit
+@njit(from_python=True)
 def gravity3(dp, q2, q3):
     """Gravity torque G(q) of eq. (1) [N m]."""
     return 0.0, dp[DP_G2] * math.cos(q2), dp[DP_G3] * math.sin(q3)
 
 
-@njit
+@njit(from_python=True)
 def passive_torque(dp, q1, q2, q3, w1, w2, w3):
     """Joint friction -B0 qd - Fc tanh(qd/v) plus the hard stops at the joint limits [N m]."""
     veps = dp[DP_VEPS]
@@ -407,7 +407,7 @@ def _stop(q, w, lo, hi, ks, bs):
     return 0.0
 
 
-@njit
+@njit(from_python=True)
 def potential(dp, q2, q3):
     """Gravity potential energy U(q) [J], zero at q2 = 0, q3 = pi/2."""
     return dp[DP_G2] * math.sin(q2) - dp[DP_G3] * math.cos(q3)

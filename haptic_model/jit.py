@@ -4,6 +4,16 @@ The 1 kHz kernels are plain Python on floats (``math``, tuples), compiled by num
 installed and ``HAPTIC_LAB_NO_JIT`` is unset; the same source then runs as ordinary Python, which
 is how a reader can step through it in a debugger.
 
+What is compiled
+----------------
+numba compiles each kernel on its own (type inference, lowering, LLVM) and links the code of
+the kernels it calls into it, where LLVM optimises them again. A kernel that only other
+kernels call is a :class:`KernelDispatcher`: compiled without numba's Python wrapper (and
+without the C callback wrapper, which no kernel needs), so a cold compile does less; called
+from Python (a test, a debugger), it runs a twin compiled with the wrapper. The kernels that
+Python code calls in a run (the loop, the desired path, the device's kinematics...) are
+declared ``njit(from_python=True)``. ``bench/compile.py`` says where a cold compile's time goes.
+
 The cache folder
 ----------------
 Compiled code goes to ``$XDG_CACHE_HOME/haptic-lab/numba/<hash>/`` (``~/.cache`` without
@@ -22,16 +32,21 @@ afresh into a new folder (``NUMBA_CACHE_DIR``, when set, is used as it is instea
 * ``compiled-<checkout>.json`` in the folder says that :func:`haptic_model.simulation.warm_up`
   compiled these sources for that checkout; with numba's rule that a kernel recompiles when
   its source file's mtime or size changes, it stores those too (:func:`is_warm`).
+* The hash also covers this module (the options the kernels are compiled with) and
+  ``NUMBA_OPT``; a kernel's twin (:class:`KernelDispatcher`) has cache files of its own,
+  named ``<kernel>__from_python``.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
 import re
 import shutil
 import time
+import types
 from pathlib import Path
 
 _DISABLED = os.environ.get("HAPTIC_LAB_NO_JIT", "") not in ("", "0")
@@ -43,14 +58,19 @@ LAST_COMPILE = "last-compile.json"
 
 def _kernel_modules() -> list[Path]:
     """The modules that hold compiled kernels (their source keys the cache folder)."""
-    return [f for f in sorted(_PACKAGE.glob("*.py")) if b"@njit" in f.read_bytes()]
+    here = Path(__file__).resolve()
+    return [f for f in sorted(_PACKAGE.glob("*.py")) if f != here and b"@njit" in f.read_bytes()]
 
 
 def _source_hash() -> str:
+    """A hash of every kernel module, of this module (the options :func:`njit` compiles
+    with) and of ``NUMBA_OPT`` (LLVM's optimisation level): numba's own cache key has none
+    of them, and each changes the compiled code."""
     h = hashlib.sha1()
-    for f in _kernel_modules():
+    for f in [*_kernel_modules(), Path(__file__).resolve()]:
         h.update(f.name.encode())
         h.update(f.read_bytes())
+    h.update(f"NUMBA_OPT={os.environ.get('NUMBA_OPT', '')}".encode())
     return h.hexdigest()[:16]
 
 
@@ -197,8 +217,67 @@ try:  # pragma: no cover - exercised by whichever branch the machine takes
 
     _numba.config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]  # type: ignore[attr-defined]
 
-    def njit(fn=None, **kw):
-        """``numba.njit`` with the project's defaults (cached, fastmath off, no GIL, no NRT).
+    from numba.core.caching import NullCache as _NullCache
+    from numba.core.registry import CPUDispatcher as _CPUDispatcher
+
+    class KernelDispatcher(_CPUDispatcher):
+        """A kernel that other kernels call: compiled without numba's Python wrapper.
+
+        numba compiles, with every kernel, a wrapper that unboxes its arguments from Python
+        objects and boxes its result (for the kernels returning a station's geometry, a
+        tuple of some 40 floats): lowered, optimised by LLVM and made machine code, although
+        a kernel that only other kernels call never runs it (they call the kernel itself).
+        Without it (``no_cpython_wrapper``) a cold compile takes about a tenth less CPU
+        (``bench/compile.py``), and the loop's machine code is the same instruction for
+        instruction. Such a kernel cannot be called from Python (numba would jump to a
+        wrapper that is not there), so a call from Python goes to :attr:`from_python`: the
+        same function compiled with its wrapper, cached under its own name, compiled on the
+        first such call (tests, a debugger). The kernels Python calls in a run are declared
+        ``njit(from_python=True)`` and are plain numba kernels, which
+        :func:`haptic_model.simulation.warm_up` compiles.
+        """
+
+        _twin = None
+
+        @property
+        def from_python(self):
+            """This kernel's twin with a Python wrapper: its function under the name
+            ``<name>__from_python`` (its own cache files), compiled on its first call."""
+            if self._twin is None:
+                fn = self.py_func
+                twin = types.FunctionType(
+                    fn.__code__, fn.__globals__, fn.__name__, fn.__defaults__, fn.__closure__
+                )
+                twin.__qualname__ = fn.__qualname__ + "__from_python"
+                twin.__module__, twin.__doc__ = fn.__module__, fn.__doc__
+                twin.__kwdefaults__ = fn.__kwdefaults__
+                opts = {k: v for k, v in self.targetoptions.items() if k != "nopython"}
+                opts["no_cpython_wrapper"] = False
+                self._twin = _numba.njit(cache=self._cached, **opts)(twin)
+            return self._twin
+
+        @property
+        def _cached(self) -> bool:
+            return not isinstance(self._cache, _NullCache)
+
+        def __call__(self, *args, **kwargs):
+            return self.from_python(*args, **kwargs)
+
+    def _compile(fn, from_python: bool, opts: dict):
+        if from_python:
+            return _numba.njit(**opts)(fn)
+        target = {k: v for k, v in opts.items() if k != "cache"}
+        kernel = KernelDispatcher(
+            py_func=fn, targetoptions={**target, "nopython": True, "no_cpython_wrapper": True}
+        )
+        if opts.get("cache"):
+            kernel.enable_caching()
+        functools.update_wrapper(kernel, fn)
+        return kernel
+
+    def njit(fn=None, *, from_python: bool = False, **kw):
+        """``numba.njit`` with the project's defaults (cached, fastmath off, no GIL, no NRT,
+        no C callback wrapper; no Python wrapper unless ``from_python``).
 
         ``_nrt=False``: the kernels allocate nothing, so they need no reference counting of
         the arrays they are passed; with it numba increfs and decrefs every array argument
@@ -206,6 +285,16 @@ try:  # pragma: no cover - exercised by whichever branch the machine takes
         ``surface_eval`` took 65 ns a call for a plane instead of 3 ns, and the loop 1.5x
         its time). A kernel that does allocate (``trajectories.sample_path``) asks for
         ``_nrt=True``; one that forgets fails to compile, it cannot go wrong silently.
+
+        ``no_cfunc_wrapper=True``: numba otherwise compiles, for every kernel, a second entry
+        point with a C calling convention, used only when a kernel is passed as a
+        first-class function value (none is); kernels call each other directly. Without it
+        a cold compile takes about 5 % less CPU (``bench/compile.py``).
+
+        ``from_python=True`` for a kernel that Python code calls in a run (the loop, the
+        device's kinematics, the desired path...): it keeps numba's Python wrapper. Any
+        other kernel is a :class:`KernelDispatcher`, compiled for other kernels only; it can
+        still be called from Python (through a second compile of it, with the wrapper).
         """
         opts = {
             "cache": True,
@@ -213,16 +302,17 @@ try:  # pragma: no cover - exercised by whichever branch the machine takes
             "fastmath": False,
             "error_model": "numpy",
             "_nrt": False,
+            "no_cfunc_wrapper": True,
         }
         opts.update(kw)
         if fn is None:
-            return lambda f: _numba.njit(**opts)(f)
-        return _numba.njit(**opts)(fn)
+            return lambda f: _compile(f, from_python, opts)
+        return _compile(fn, from_python, opts)
 
     JIT = True
 except ImportError:  # pragma: no cover
 
-    def njit(fn=None, **kw):
+    def njit(fn=None, *, from_python: bool = False, **kw):
         if fn is None:
             return lambda f: f
         return fn

@@ -257,7 +257,7 @@ def rk4_from(dp, op, kind, sp, grid, t, h, nsub, q1, q2, q3, w1, w2, w3, t1, t2,
     return q1, q2, q3, w1, w2, w3
 
 
-@njit
+@njit(from_python=True)
 def rk4_hold(dp, op, kind, sp, grid, t, h, nsub, q1, q2, q3, w1, w2, w3, t1, t2, t3):
     """Integrate one station over ``nsub`` RK4 steps of size h with tau held (zero-order hold).
 
@@ -406,7 +406,7 @@ def integrate_station(
     return n, a, r1, g1, work
 
 
-@njit
+@njit(from_python=True)
 def project_on_surface(kind, sp, grid, x, y, z, vx, vy, vz):
     """Newton steps x <- x - phi grad/|grad|^2 onto phi = 0; velocity made tangent."""
     for _ in range(3):
@@ -421,7 +421,7 @@ def project_on_surface(kind, sp, grid, x, y, z, vx, vy, vz):
     return x, y, z, vx - vn * s[1], vy - vn * s[2], vz - vn * s[3]
 
 
-@njit
+@njit(from_python=True)
 def desired_on_surface(kind, sp, grid, tp, table, ext, t):
     """X_d projected onto phi = 0, and Xdot_d as the derivative of that projected path
     (central difference), so position and velocity references agree on a curved surface."""
@@ -459,7 +459,7 @@ def hand_torque(dp, hp, kind, sp, grid, tp, table, ext, t, T, x, y, z, J, vx, vy
     )
 
 
-@njit
+@njit(from_python=True)
 def run_loop(n, dt, nsub, remote, ref, local, state):
     """Run up to n control steps from step st[ST_K]; rows go to log[k % len(log)].
 

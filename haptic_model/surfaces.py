@@ -80,7 +80,7 @@ def _wavy_eval(sp, x, y, z):
     return z - sp[SP_P + 2] - h, -hx, -hy, 1.0, -hxx, -hxy, 0.0, -hyy, 0.0, 0.0
 
 
-@njit
+@njit(from_python=True)
 def surface_eval(kind, sp, grid, x, y, z):
     """phi(x), grad phi and the Hessian (xx, xy, xz, yy, yz, zz) of eq. (2) at one point."""
     if kind == KIND_PLANE:

@@ -66,7 +66,7 @@ class TBGParams:
         return z0 * ((1.0 - xi + self.delta) / (1.0 + self.delta)) ** self.alpha0
 
 
-@njit
+@njit(from_python=True)
 def xi_quintic(t, t0, t_b):
     """The TBG xi(t) and its bell-shaped derivative xi'(t) (the user-provided TBG of eq. 29)."""
     s = (t - t0) / t_b
@@ -83,7 +83,7 @@ def xi_quintic(t, t0, t_b):
 RAMP = 0.2  # alpha_after is reached over RAMP * t_b after t0 + t_b
 
 
-@njit
+@njit(from_python=True)
 def alpha_tbg(t, t0, t_b, alpha0, delta, alpha_after):
     """alpha(t) = alpha0 xi'/((1 - xi) + delta) (eq. 29) up to t0 + t_b; then alpha_after,
     blended in by the same quintic over RAMP t_b (eq. 29 ends at alpha = 0: a step to

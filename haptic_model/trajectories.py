@@ -241,7 +241,7 @@ def load_replay_table(path, base_dir: Path | None = None) -> np.ndarray:
     return data
 
 
-@njit
+@njit(from_python=True)
 def desired(tp, table, ext, t):
     """X_d, Xd_d and f_d at time t: (xd, yd, zd, vxd, vyd, vzd, fd)."""
     kind = tp[TP_KIND]
@@ -316,7 +316,7 @@ def desired(tp, table, ext, t):
     )
 
 
-@njit(_nrt=True)  # it returns a new array
+@njit(from_python=True, _nrt=True)  # it returns a new array
 def sample_path(tp, table, ext, ts):
     """X_d at each time of ts, shape (len(ts), 3)."""
     out = np.empty((ts.shape[0], 3))
