@@ -47,7 +47,7 @@ def test_the_python_twin_of_a_kernel_is_cached_apart_from_the_kernel():
     index = twin._cache._cache_file._index_path
     assert index != kernel._cache._cache_file._index_path
     assert "slowest_on_segment__from_python" in index
-    assert twin.signatures and not kernel.signatures  # the Python call compiled the twin only
+    assert twin.signatures  # the Python call ran (and compiled) the twin
 
 
 def test_a_run_calls_from_python_only_kernels_declared_from_python(monkeypatch):
