@@ -80,7 +80,6 @@ from .device import (
     gravity3_t,
     jacobian9_t,
     passive_torque,
-    tip_velocity,
     trig,
 )
 from .jit import njit
@@ -543,10 +542,10 @@ def run_loop(n, dt, nsub, remote, ref, local, state):
         if guided:
             l1, l2, l3 = st[ST_QL], st[ST_QL + 1], st[ST_QL + 2]
             v1, v2, v3 = st[ST_WL], st[ST_WL + 1], st[ST_WL + 2]
-            Tl = trig(l1, l2, l3)
-            xl, yl, zl = fk_t(dpl, Tl)
+            # trig, tip and tip velocity of the state: the geometry gl the last step ended in
+            Tl, xl, yl, zl = gl[0], gl[1], gl[2], gl[3]
             Jl = jacobian9_t(dpl, Tl)
-            vxl, vyl, vzl = tip_velocity(Jl, v1, v2, v3)
+            vxl, vyl, vzl = gl[6][18], gl[6][19], gl[6][20]
             ht1, ht2, ht3 = hand_torque(
                 dpl, hp, kindl, spl, gridl, tp, table, ext, t, Tl, xl, yl, zl, Jl, vxl, vyl, vzl
             )
