@@ -258,7 +258,8 @@ try:  # pragma: no cover - exercised by whichever branch the machine takes
 
         @property
         def _cached(self) -> bool:
-            return not isinstance(self._cache, _NullCache)
+            # numba's Dispatcher sets _cache in __init__ (a NullCache until enable_caching)
+            return not isinstance(getattr(self, "_cache", None), (_NullCache, type(None)))
 
         def __call__(self, *args, **kwargs):
             return self.from_python(*args, **kwargs)
