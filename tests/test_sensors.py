@@ -125,3 +125,59 @@ def test_filtered_difference_velocity_lags_the_true_rate_by_the_filter_time_cons
     best = lags[int(np.argmin(err))] * 1e-3
     expected = 1 / (2 * math.pi * fc) + 0.5e-3
     assert best == pytest.approx(expected, abs=1.1e-3)
+
+
+def law_torque(packed, cp, q, w, t, ref, f_true):
+    """(tau, the sensed q, the sensed qd) of sense_and_control at a first control instant for
+    the joint state (q, w), its tip, tip velocity and the surface there (numpy kinematics)."""
+    from haptic_model.device import trig
+    from haptic_model.sensors import CS_TOTAL, sense_and_control
+    from haptic_model.surfaces import surface_eval
+
+    a, dev = packed.arrays, packed.device
+    x = dev.forward_kinematics(q)
+    v = dev.jacobian(q) @ w
+    surf = surface_eval(a["kind"], a["sp"], a["grid"], *x)
+    surf_d = surface_eval(a["kind"], a["sp"], a["grid"], *ref[:3])
+    meas = (*q, *w, *x, *v)
+    out = sense_and_control(
+        cp, a["op"], a["dp"], a["dph"], a["kind"], a["sp"], a["grid"], np.zeros(CS_TOTAL), 0,
+        t, packed.cfg.sim.dt, meas, trig(*q), ref, f_true, surf, surf_d,
+    )  # fmt: skip
+    return np.array(out[:3]), np.array(out[5:8]), np.array(out[8:11])
+
+
+def test_the_law_is_given_the_sensed_joints_and_their_kinematics_not_the_true_ones():
+    """With a coarse encoder (200 counts, 13:1: 2.4e-3 rad a count) the law must act on the
+    quantised angles q_s = r round(q / r) alone: its torque at the first control instant is
+    the torque the same law gives, with ideal sensors, to the state q_s (the true joint rates:
+    no velocity filter), its tip fk(q_s), tip velocity J(q_s) qd and the surface there. The
+    sensed state is rebuilt here with numpy (the numpy Phantom, the documented resolution)."""
+    from haptic_model.engine import pack_config
+    from haptic_model.sensors import SN_ON, SN_RES
+    from haptic_model.trajectories import desired
+
+    packed = pack_config(load_preset("paper", overrides=EPS + ["sensors.encoder_counts=200"]))
+    a = packed.arrays
+    r = 2.0 * math.pi / (200 * 13.0)
+    assert a["cp"][SN_RES] == pytest.approx(r, rel=1e-15)
+    ideal = a["cp"].copy()
+    ideal[SN_ON] = 0.0
+    rng = np.random.default_rng(11)
+    differ = 0
+    for _ in range(30):
+        x = np.array([0.16, 0.0, -0.1]) + rng.uniform(-0.03, 0.03, 3) * [1, 1, 0.1]
+        q = packed.device.inverse_kinematics(x) + rng.uniform(-0.4, 0.4, 3) * r
+        w = rng.uniform(-0.5, 0.5, 3)
+        t = float(rng.uniform(0.0, 3.0))
+        ref = desired(a["tp"], a["table"], np.zeros(7), t)
+        f_true = float(rng.uniform(0.0, 6.0))
+        q_s = r * np.floor(q / r + 0.5)
+        got, seen_q, seen_w = law_torque(packed, a["cp"], q, w, t, ref, f_true)
+        np.testing.assert_array_equal(seen_q, q_s)  # what the controller saw
+        np.testing.assert_array_equal(seen_w, w)
+        want, _, _ = law_torque(packed, ideal, q_s, w, t, ref, f_true)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15)
+        truth, _, _ = law_torque(packed, ideal, q, w, t, ref, f_true)
+        differ += not np.allclose(got, truth, rtol=1e-9, atol=1e-12)
+    assert differ >= 20  # the quantisation changes the torque: the check has teeth

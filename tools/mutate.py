@@ -45,6 +45,7 @@ DEFAULT_TESTS = [
     "tests/test_closed_loop.py",
     "tests/test_control.py",
     "tests/test_step_kernels.py",
+    "tests/test_sensors.py",
 ]
 DEFAULT_MARK = "not slow and not browser"
 
@@ -228,6 +229,21 @@ MUTANTS = [
         "    b1, b2, b3 = mi_apply(mi, r1 - jp1 * tex_n, r2 - jp2 * tex_n, r3 - jp3 * tex_n)",
         "    b1, b2, b3 = mi_apply(mi, r1, r2, r3)",
         "texture (eq. 14) dropped from the multiplier's torque",
+    ),
+    # --- sensors.py: what the controller is given when the joints are sensed
+    Mutant(
+        "S1",
+        "haptic_model/sensors.py",
+        "cp, op, dph, cs, t, tc, meas_s, T_s, ref, f_s, surf_s, surf_d",
+        "cp, op, dph, cs, t, tc, meas_s, T, ref, f_s, surf_s, surf_d",
+        "J_hat from the true joint angles' trig, not the sensed (quantised) ones",
+    ),
+    Mutant(
+        "S2",
+        "haptic_model/sensors.py",
+        "cp, op, dph, cs, t, tc, meas_s, T_s, ref, f_s, surf_s, surf_d",
+        "cp, op, dph, cs, t, tc, meas, T_s, ref, f_s, surf_s, surf_d",
+        "the law given the true joint state instead of the sensed one",
     ),
     # --- loop.py: the friction's sub-steps (stable_substeps): the fast tier's bound test
     # (test_step_kernels) catches both; of the slow tier's reference tests only L5
