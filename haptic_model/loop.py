@@ -293,14 +293,6 @@ def slowest_point(ax, ay, az, bx, by, bz):
 
 
 @njit
-def slowest_on_segment(ax, ay, az, bx, by, bz):
-    """Distance from 0 to the segment a-b: the least tangential speed over a control period
-    when the tangential velocity goes from a to b along a straight line."""
-    px, py, pz = slowest_point(ax, ay, az, bx, by, bz)
-    return math.sqrt(px * px + py * py + pz * pz)
-
-
-@njit
 def inverse_inertia_along(J, mi, vx, vy, vz):
     """l^T J M^-1 J^T l for l = v / |v| [1/kg]: the tip's inverse inertia along the sliding
     direction (0 for v = 0: no direction, and no credit taken for one)."""

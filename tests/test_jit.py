@@ -21,14 +21,14 @@ pytestmark = pytest.mark.skipif(not jit.JIT, reason="nothing is compiled without
 
 
 def test_a_kernel_only_kernels_call_gives_its_python_result_when_called_from_python():
-    assert isinstance(loop.slowest_on_segment, jit.KernelDispatcher)
+    assert isinstance(loop.slowest_point, jit.KernelDispatcher)
     for a, b in [
         ((0.3, -0.2, 0.1), (-0.1, 0.4, 0.0)),
         ((1.0, 0.0, 0.0), (1.0, 0.0, 0.0)),  # a point: no segment
         ((2.0, 1.0, -1.0), (3.0, 1.5, -2.0)),  # the nearest point is an end
     ]:
-        got = loop.slowest_on_segment(*a, *b)
-        assert got == loop.slowest_on_segment.py_func(*a, *b)
+        got = loop.slowest_point(*a, *b)
+        assert got == loop.slowest_point.py_func(*a, *b)
     # a tuple argument and a tuple result (unboxed and boxed by the twin's wrapper)
     T = tuple(v for q in (0.3, -0.7, 1.1) for v in (math.cos(q), math.sin(q)))
     got = loop.trig_shift(T, 1e-3, -0.2, 0.05)
@@ -39,14 +39,14 @@ def test_a_kernel_only_kernels_call_gives_its_python_result_when_called_from_pyt
 def test_the_python_twin_of_a_kernel_is_cached_apart_from_the_kernel():
     """Sharing numba's cache files would let a later process load the wrapperless code for a
     call from Python (a crash): the twin has its own name and its own index file."""
-    kernel = loop.slowest_on_segment
+    kernel = loop.slowest_point
     twin = kernel.from_python
-    assert twin.py_func.__qualname__ == "slowest_on_segment__from_python"
+    assert twin.py_func.__qualname__ == "slowest_point__from_python"
     assert twin.py_func.__code__ is kernel.py_func.__code__  # the same source
     kernel.from_python(0.0, 0.0, 0.0, 1.0, 1.0, 1.0)
     index = twin._cache._cache_file._index_path
     assert index != kernel._cache._cache_file._index_path
-    assert "slowest_on_segment__from_python" in index
+    assert "slowest_point__from_python" in index
     assert twin.signatures  # the Python call ran (and compiled) the twin
 
 
