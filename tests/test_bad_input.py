@@ -478,9 +478,20 @@ def _check(rc: int, out: str, err: str, words: list[str], before: dict, after: d
     assert after == before  # nothing created, nothing changed
 
 
+#: seconds a control step in the sweep's estimate for "grid-over-an-hour": its 1,000 runs of
+#: 3,600,000 steps are 1 h at 1 us a step, so with the measured step time (sweep.calibrate) a
+#: fast machine estimated less than the hour and the sweep ran for real (2026-12-18: 0.92 us a
+#: step, the test timed out); this case is about the refusal, so the step time is fixed
+OVER_AN_HOUR_STEP = 2e-6
+
+
 @pytest.mark.parametrize("case", CASES, ids=IDS)
 def test_bad_input_is_one_line_exit_2_and_no_file(case, tmp_path, monkeypatch, capsys):
-    _, argv, words = case
+    name, argv, words = case
+    if name == "grid-over-an-hour":
+        import haptic_model.sweep as sweep
+
+        monkeypatch.setattr(sweep, "calibrate", lambda base: OVER_AN_HOUR_STEP)
     _workdir(tmp_path)
     monkeypatch.chdir(tmp_path)
     before = _listing(tmp_path)
