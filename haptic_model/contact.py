@@ -59,11 +59,15 @@ phi, phidot).
 
 Stability: along n the tip is a mass-spring-damper m_eff delta'' + b delta' + k delta = -F
 whose eigenvalues have |lambda| <= max(sqrt(k / m_eff), b / m_eff); RK4 with step h is stable
-for |lambda| h <= 2.6 in every direction of the left half plane. The engine's default step
-(1 ms in 2 sub-steps, h = 0.5 ms) and the least tip mass of the PHANToM over its joint range
-(M_EFF_MIN) give the bounds COMPLIANT_K_MAX and COMPLIANT_B_MAX that ObjectParams enforces;
-:func:`compliant_substeps` gives the sub-steps that keep |lambda| h <= 1 (stable with margin
-and accurate) for stiffer or more damped objects.
+for |lambda| h <= 2.6 in every direction of the left half plane. The engine chooses its RK4
+sub-steps for that itself, at any control period: :func:`compliant_substeps` gives the
+sub-steps that keep |lambda| h <= 1 (stable with margin, and accurate) for the state's lower
+bound of the tip mass, 1 / trace(J M^-1 J^T) (for the bounds below about 50 a period at the
+longest one, sim.dt = 10 ms, under the engine's cap of 256). The bounds
+COMPLIANT_K_MAX and COMPLIANT_B_MAX that ObjectParams enforces are the range of the model:
+the spring and damper that RK4 at 0.5 ms resolves for the least tip mass of the PHANToM over
+its joint range (M_EFF_MIN), about 5 sub-steps a 1 ms period at the bound. A stiffer object is
+better described by the constrained model (it costs that model nothing).
 """
 
 from __future__ import annotations
@@ -100,7 +104,7 @@ OP_SIZE = 15
 # Bounds of the compliant model (see the module docstring, "Stability").
 M_EFF_MIN = 0.02  # least tip mass 1 / lambda_max(J M^-1 J^T) over the joint range [kg]
 # (0.0238 kg for the default PHANToM 1.0A, sampled over its joint limits; rounded down)
-H_DEFAULT = 5e-4  # the engine's default RK4 step: dt = 1 ms in 2 sub-steps [s]
+H_DEFAULT = 5e-4  # the RK4 step the bounds are set for [s]
 RK4_MARGIN = 2.0  # |lambda| h allowed at the bounds (RK4 is stable to 2.6 in every direction)
 COMPLIANT_K_MAX = M_EFF_MIN * (RK4_MARGIN / H_DEFAULT) ** 2  # 3.2e5 N/m
 COMPLIANT_B_MAX = M_EFF_MIN * RK4_MARGIN / H_DEFAULT  # 80 N s/m
@@ -156,9 +160,9 @@ class ObjectParams:
         one_of("model", self.model, MODELS)
         if self.model == "compliant":
             why = (
-                f"(model = 'compliant': RK4 at the engine's {H_DEFAULT * 1e3:g} ms sub-step "
-                f"is stable only while sqrt(k/m_eff) h and b h / m_eff stay below "
-                f"{RK4_MARGIN:g} for the least tip mass m_eff = {M_EFF_MIN} kg)"
+                f"(model = 'compliant': the range of the Kelvin-Voigt object, sqrt(k/m_eff) h "
+                f"and b h / m_eff at most {RK4_MARGIN:g} for h = {H_DEFAULT * 1e3:g} ms and the "
+                f"least tip mass m_eff = {M_EFF_MIN} kg; a stiffer object: model = 'constrained')"
             )
             in_range("k", self.k, 0.0, COMPLIANT_K_MAX, lo_open=True, unit=f"N/m {why}")
             in_range("b", self.b, 0.0, COMPLIANT_B_MAX, unit=f"N s/m {why}")
@@ -185,25 +189,6 @@ class ObjectParams:
         op[OP_EPS] = self.epsilon
         op[OP_MODEL] = MODELS[self.model]
         return op
-
-
-def check_compliant_step(obj: ObjectParams, h: float, where: str = "object") -> None:
-    """The RK4 stability bound of the compliant model (module docstring, "Stability") for the
-    engine's actual step h = dt / substeps, not only the default 0.5 ms that ObjectParams
-    checks: sqrt(k / M_EFF_MIN) h and b h / M_EFF_MIN at most RK4_MARGIN. Raises ValueError
-    naming the parameter, its value and the largest allowed at this step."""
-    if obj.model != "compliant":
-        return
-    k_max = M_EFF_MIN * (RK4_MARGIN / h) ** 2
-    b_max = M_EFF_MIN * RK4_MARGIN / h
-    for name, value, top, unit in (("k", obj.k, k_max, "N/m"), ("b", obj.b, b_max, "N s/m")):
-        if value > top:
-            raise ValueError(
-                f"{where}.{name} = {value!r} is not allowed with the RK4 step sim.dt / "
-                f"sim.substeps = {h * 1e3:.4g} ms: the compliant object is integrated stably "
-                f"only up to {name} = {top:.4g} {unit} at this step (least tip mass "
-                f"{M_EFF_MIN} kg); lower {name} or sim.dt, or raise sim.substeps"
-            )
 
 
 @njit(from_python=True)

@@ -15,7 +15,6 @@ import numpy as np
 
 from .columns import COLUMNS, NCOL
 from .config import LabConfig
-from .contact import check_compliant_step
 from .controllers import CS_PHASE, CS_REARM, PHASE_NAMES
 from .device import DP_L1, DP_L2, Phantom
 from .loop import (
@@ -101,9 +100,6 @@ def pack_config(cfg: LabConfig) -> PackedConfig:
     """Validate ``cfg`` and pack it for :func:`~haptic_model.loop.run_loop`; raises ValueError
     on bad input (the live lab's path: the same checks as loading a preset)."""
     validate_workspace(cfg)
-    h = cfg.sim.dt / cfg.sim.substeps
-    check_compliant_step(cfg.object, h, "object")
-    check_compliant_step(cfg.guided.local_object, h, "guided.local_object")
     device = Phantom(cfg.device)
     surface = cfg.surface.build(cfg.resolved_base())
     kind, sp, grid = surface.pack()

@@ -539,18 +539,12 @@ def check_rates(cfg: LabConfig) -> None:
 
 
 def check_config(cfg: LabConfig) -> None:
-    """Cross-section checks: a compliant object is no stiffer than the engine's RK4 step
-    integrates stably, the surface builds, the trajectory packs and its rates suit the control
-    period, and the path stays in the workspace. Messages name the section."""
-    from .contact import check_compliant_step
+    """Cross-section checks: the surface builds, the trajectory packs and its rates suit the
+    control period, and the path stays in the workspace. Messages name the section. (A
+    compliant object needs no check against the control period: the engine sub-steps it at
+    any period, :func:`haptic_model.contact.compliant_substeps`.)"""
     from .workspace import validate_workspace
 
-    h = cfg.sim.dt / cfg.sim.substeps
-    try:
-        check_compliant_step(cfg.object, h, "object")
-        check_compliant_step(cfg.guided.local_object, h, "guided.local_object")
-    except ValueError as exc:
-        raise PresetError(str(exc)) from None
     try:
         cfg.surface.build(cfg.resolved_base())
     except ValueError as exc:

@@ -41,6 +41,7 @@ from haptic_model.contact import (
 )
 from haptic_model.controllers import PHASE_C, phase_of
 from haptic_model.device import jacobian9, trig
+from haptic_model.loop import NSUB_SWITCH, integrate_station, station_geometry
 from haptic_model.reference import ReferencePlant, simulate_reference
 from haptic_model.simulation import rk4_hold
 
@@ -113,25 +114,37 @@ def normal_at(surface, x) -> np.ndarray:
     return g / np.linalg.norm(g)
 
 
-def press_statically(dev, obj, surface, x0, f, T=1.0, dt=1e-3, nsub=2, check=True):
+def press_statically(dev, obj, surface, x0, f, T=1.0, dt=1e-3, nsub=2, check=True, engine=False):
     """From rest on the surface at x0, push the tip with f along -n (n at the tip, updated each
-    1 ms control step, the weight carried: tau = G + J^T (-f n)) through the engine's RK4.
-    Returns the final q and the phases seen after the first 0.2 s."""
+    control step dt, the weight carried: tau = G + J^T (-f n)) through RK4: ``nsub`` fixed
+    sub-steps a period, or with ``engine`` the engine's own period integrator
+    (:func:`~haptic_model.loop.integrate_station`: ``nsub`` is then its minimum, and it adds
+    what the plant needs). Returns the final q, the phases seen after the first 0.2 s and the
+    deepest penetration seen [m]."""
     kind, sp, grid = surface.pack()
     op = obj.pack()
     q, qd = dev.inverse_kinematics(x0), np.zeros(3)
     phases = set()
+    deepest = 0.0
     for i in range(int(round(T / dt))):
         x = dev.forward_kinematics(q)
+        deepest = max(deepest, -surface.phi(x))
         if i * dt >= 0.2:
             phases.add(phase_of(op, surface.phi(x)))
         tau = dev.gravity(q) + dev.jacobian(q).T @ (-f * normal_at(surface, x))
-        out = rk4_hold(dev.dp, op, kind, sp, grid, i * dt, dt / nsub, nsub, *q, *qd, *tau)
+        if engine:
+            g = station_geometry(dev.dp, op, kind, sp, grid, i * dt, *q, *qd)
+            out = integrate_station(
+                dev.dp, op, kind, sp, grid, i * dt, dt, nsub, NSUB_SWITCH,
+                (*q, *qd), tuple(tau), g, f, (i + 1) * dt,
+            )[0]  # fmt: skip
+        else:
+            out = rk4_hold(dev.dp, op, kind, sp, grid, i * dt, dt / nsub, nsub, *q, *qd, *tau)
         q, qd = np.array(out[:3]), np.array(out[3:6])
         if not np.all(np.isfinite(q)) or np.abs(qd).max() > 200.0:
             assert not check, f"diverged at t = {i * dt:.3f} s"
             break
-    return q, phases
+    return q, phases, deepest
 
 
 # ----------------------------------------------------------------------------- the switch
@@ -168,7 +181,7 @@ def test_the_two_models_differ_where_they_must(dev):
 def test_static_press_on_plane_settles_at_depth_f_over_k(dev, k, b, f):
     """tau = G(q) + J^T (-f n), 1 s at the engine's 1 ms x 2 RK4: depth f/k within 2 %
     (measured within 1e-5), and the press stays in phase c (phi < -epsilon) throughout."""
-    q, phases = press_statically(dev, compliant(k=k, b=b), PLANE, (0.16, 0.0, -0.10), f)
+    q, phases, _ = press_statically(dev, compliant(k=k, b=b), PLANE, (0.16, 0.0, -0.10), f)
     depth = -PLANE.phi(dev.forward_kinematics(q))
     assert depth == pytest.approx(f / k, rel=0.02)
     assert phases == {PHASE_C}
@@ -177,7 +190,7 @@ def test_static_press_on_plane_settles_at_depth_f_over_k(dev, k, b, f):
 def test_static_press_on_sphere_settles_at_depth_f_over_k(dev):
     sphere = Sphere(center=(0.16, 0.0, -0.16), radius=0.06)
     x0 = np.array([0.16, 0.0, -0.16]) + 0.06 * np.array([0.3, 0.2, 1.0]) / math.sqrt(1.13)
-    q, phases = press_statically(dev, compliant(k=1000.0, b=20.0), sphere, x0, 4.0)
+    q, phases, _ = press_statically(dev, compliant(k=1000.0, b=20.0), sphere, x0, 4.0)
     x = dev.forward_kinematics(q)
     depth = 0.06 - float(np.linalg.norm(x - np.array([0.16, 0.0, -0.16])))
     assert depth == pytest.approx(4.0 / 1000.0, rel=0.02)
@@ -208,7 +221,7 @@ def test_static_press_on_wavy_slope_sinks_f_over_k_along_the_normal(dev):
     x0 = np.array([0.15, 0.0, -0.10])  # an inflection: steepest slope, no curvature
     assert np.linalg.norm(wavy.gradient(x0)) == pytest.approx(math.hypot(1, 0.2 * math.pi))
     k, f = 1000.0, 2.0
-    q, phases = press_statically(dev, compliant(k=k, b=20.0), wavy, x0, f)
+    q, phases, _ = press_statically(dev, compliant(k=k, b=20.0), wavy, x0, f)
     x = dev.forward_kinematics(q)
     assert wavy.phi(x) < 0
     assert distance_to_wavy(wavy, x) == pytest.approx(f / k, rel=0.02)
@@ -590,11 +603,11 @@ def test_stiffness_bound_is_stable_at_the_least_tip_mass_and_rk4_limit_is_real(d
     x = dev.forward_kinematics(q)
     plane = Plane(point=tuple(x), normal=tuple(n))
     for k, b in [(COMPLIANT_K_MAX, 0.0), (COMPLIANT_K_MAX, COMPLIANT_B_MAX)]:
-        qe, _ = press_statically(dev, compliant(k=k, b=b), plane, x, 1.0, T=0.3)
+        qe, _, _ = press_statically(dev, compliant(k=k, b=b), plane, x, 1.0, T=0.3)
         assert -plane.phi(dev.forward_kinematics(qe)) == pytest.approx(1.0 / k, rel=0.02)
     bad = compliant(k=1.0, b=0.0)
     bad.k = 1.3 * m * (2.83 / 5e-4) ** 2  # past the validation, on purpose
-    qe, _ = press_statically(dev, bad, plane, x, 1.0, T=0.3, check=False)
+    qe, _, _ = press_statically(dev, bad, plane, x, 1.0, T=0.3, check=False)
     depth = -plane.phi(dev.forward_kinematics(qe)) if np.all(np.isfinite(qe)) else math.nan
     assert not depth == pytest.approx(1.0 / bad.k, rel=0.02)
 
@@ -611,12 +624,32 @@ def test_constrained_model_keeps_its_own_range():
     assert ObjectParams(k=1e6, b=200.0).k == 1e6  # the compliant bound does not apply
 
 
-def test_coarser_engine_step_is_rejected_for_a_stiff_compliant_object():
-    """The bounds hold for h = dt / substeps = 0.5 ms; a coarser step must say which step and
-    which parameter. The same object passes with the default step."""
-    load_preset("deformable", overrides=["object.k=2e4"])
-    with pytest.raises(PresetError, match=r"k = 20000.0.*sim\.dt / sim\.substeps"):
-        load_preset("deformable", overrides=["object.k=2e4", "sim.dt=0.005"])
+def test_the_engine_sub_steps_the_stiffest_compliant_object_at_the_longest_control_period(dev):
+    """No control period makes a compliant object the validation accepts unstable: the
+    engine's period integrator adds the sub-steps the spring needs. Where the tip is lightest
+    (m_eff ~ 0.024 kg), k = COMPLIANT_K_MAX pressed 1 N with 10 ms periods (sim.dt's largest)
+    and one sub-step asked: with b = COMPLIANT_B_MAX it settles at f/k; undamped it swings
+    between the surface and 2 f/k (the energy of a spring pressed from rest), never deeper.
+    The same press with one RK4 step a period, the sub-steps left out, does not stay on the
+    object (it is thrown off or goes NaN)."""
+    m, q, n = worst_tip_mass(dev)
+    x = dev.forward_kinematics(q)
+    plane = Plane(point=tuple(x), normal=tuple(n))
+    k, f = COMPLIANT_K_MAX, 1.0
+    load_preset("deformable", overrides=[f"object.k={k}", "sim.dt=0.01"])  # accepted
+    qe, _, _ = press_statically(
+        dev, compliant(k=k, b=COMPLIANT_B_MAX), plane, x, f, T=0.5, dt=1e-2, nsub=1, engine=True
+    )
+    assert -plane.phi(dev.forward_kinematics(qe)) == pytest.approx(f / k, rel=0.01)
+    _, _, deepest = press_statically(
+        dev, compliant(k=k, b=0.0), plane, x, f, T=0.5, dt=1e-2, nsub=1, engine=True
+    )
+    assert f / k < deepest <= 2.0 * f / k * 1.02
+    qe, _, deep = press_statically(
+        dev, compliant(k=k, b=0.0), plane, x, f, T=0.5, dt=1e-2, nsub=1, check=False
+    )
+    held = np.all(np.isfinite(qe)) and abs(plane.phi(dev.forward_kinematics(qe))) <= 2 * f / k
+    assert not (held and deep <= 2.0 * f / k * 1.02)  # thrown off, or NaN
 
 
 def test_compliant_substeps_keep_the_contact_eigenvalue_within_one_step(dev):

@@ -46,6 +46,7 @@ DEFAULT_TESTS = [
     "tests/test_control.py",
     "tests/test_step_kernels.py",
     "tests/test_sensors.py",
+    "tests/test_compliant.py",
 ]
 DEFAULT_MARK = "not slow and not browser"
 
@@ -207,6 +208,15 @@ MUTANTS = [
         "        + gx * ax\n        + gy * ay\n        + gz * az\n",
         "\n",
         "grad(phi) . J' qd dropped from J_phi' qd in eq. 9",
+    ),
+    # the compliant object's sub-steps: the only thing that keeps a stiff spring stable at a
+    # long control period (the validation no longer bounds k by sim.dt; test_compliant)
+    Mutant(
+        "K4",
+        "haptic_model/contact.py",
+        "    need = int(math.ceil(dt * rate))",
+        "    need = int(math.ceil(dt * rate / 8.0))",
+        "the compliant object's RK4 sub-steps 8x too few",
     ),
     # --- loop.py: the RK4 stages' trig from the sub-step's, the one solve for two torques
     Mutant(
