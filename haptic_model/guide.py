@@ -27,6 +27,7 @@ from .checks import in_range
 from .config import LabConfig
 from .contact import ObjectParams, texture_value
 from .files import atomic_write_text
+from .surfaces import Surface
 
 
 @dataclass
@@ -71,7 +72,7 @@ class GuideSession:
         velocity_filter: time constant of the velocity estimate [s].
     """
 
-    surface: object
+    surface: Surface
     obj: ObjectParams
     delay: float = 0.0
     velocity_filter: float = 0.02
