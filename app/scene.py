@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import threading
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -20,6 +21,9 @@ from haptic_model.config import LabConfig
 from haptic_model.controllers import PHASE_A, PHASE_C
 from haptic_model.device import URDF_JOINTS, Phantom
 from haptic_model.resources import urdf_path
+
+if TYPE_CHECKING:
+    from viser import MeshHandle
 
 # colours (RGB 0-255)
 C_SURFACE = (150, 190, 225)
@@ -278,7 +282,7 @@ class LabScene:
             thickness_units="screen",
         )
         self.path_static = False  # True: the path is planned from the config, not logged
-        self.surface_handle = None
+        self.surface_handle: MeshHandle | None = None  # installed by set_config, just below
         self.set_config(cfg)
         self.pose(self._q_home(cfg))
 
@@ -442,6 +446,8 @@ class LabScene:
         φ < −ε), by the depth the contact model gives (−φ; the compliant model's real f/k
         depth, ≈ 0 for the constrained one). In phases a and b the surface is undeformed and
         keeps its colour, however φ wanders around 0."""
+        handle = self.surface_handle
+        assert handle is not None  # installed by set_config (called from __init__)
         phi = row.get("phi", math.nan)
         in_c = int(row.get("phase", PHASE_A)) == PHASE_C and math.isfinite(phi)
         if in_c:
@@ -451,15 +457,14 @@ class LabScene:
                 self._changed("dent", np.concatenate([contact, [depth]]), DENT_TOL)
                 or not self._dented
             ):
-                self.surface_handle.vertices = dent(
-                    self.base_vertices, self.normals, contact, depth
-                ).astype(np.float32)
+                dented = dent(self.base_vertices, self.normals, contact, depth)
+                handle.vertices = dented.astype(np.float32)
             if not self._dented:
-                self.surface_handle.color = C_SURFACE_PRESSED
+                handle.color = C_SURFACE_PRESSED
             self._dented = True
         elif self._dented:
-            self.surface_handle.vertices = self.base_vertices.astype(np.float32)
-            self.surface_handle.color = C_SURFACE
+            handle.vertices = self.base_vertices.astype(np.float32)
+            handle.color = C_SURFACE
             self._sent.pop("dent", None)
             self._dented = False
 

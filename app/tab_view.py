@@ -109,6 +109,7 @@ class TabView:
             if self.stage == ASKING:
                 return  # the browser's own start-up views: nothing is known yet
             if self.stage in (RESTORING, GUARDING):
+                assert self.target is not None  # restore() set it before either stage
                 if same_view(view, self.target):
                     self.stage = GUARDING  # the tab shows the restored view
                     return
@@ -125,12 +126,14 @@ class TabView:
 
     def _apply(self) -> None:
         """Send the restored view to the tab (under the lock)."""
+        target = self.target
+        assert target is not None  # restore() sets it before it applies it
         cam = self.client.camera
         with contextlib.suppress(Exception), self.client.atomic():  # a tab closed
             # up first; position before look_at: setting the position moves look_at along
-            cam.up_direction = tuple(self.target["up"])
-            cam.position = tuple(self.target["position"])
-            cam.look_at = tuple(self.target["look_at"])
+            cam.up_direction = tuple(target["up"])
+            cam.position = tuple(target["position"])
+            cam.look_at = tuple(target["look_at"])
 
     def _save(self, view: dict) -> None:
         text = json.dumps(view)
