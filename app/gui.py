@@ -222,6 +222,7 @@ class Param:
             self.put = (lambda v: list(v)) if self.kind == "vector3" else (lambda v: v)
 
     def value_of(self, cfg) -> Any:
+        assert self.get is not None  # set by __post_init__
         v = self.get(cfg)
         if self.kind == "slider":
             return float(v)
@@ -761,7 +762,7 @@ class LabGui:
         else:  # pragma: no cover
             raise ValueError(p.kind)
         h.on_update(
-            lambda ev, p=p, h=h: self.post_call(lambda job, p=p: self._apply_param(job, p), h, ev)
+            lambda ev, p=p, h=h: self.post_call(lambda job: self._apply_param(job, p), h, ev)
         )
         self.params.append((p, h))
 
@@ -845,6 +846,7 @@ class LabGui:
         in ``p``'s text box (read with float(); refused with the parameter's message
         otherwise, and the box shows the value in force again)."""
         text = job.handle
+        value: tuple[float, ...] | float
         try:
             if p.kind == "vector3":
                 value = parse_vector(p.label, text.value)
@@ -864,6 +866,7 @@ class LabGui:
             if is_text:
                 self.set_quietly(h, self._as_text(p, shown))
             return
+        assert p.put is not None  # set by Param.__post_init__
         try:
             new = apply_overrides(cfg, [(p.key, p.put(value))])
             self.sim.set_config(new, rearm=p.rearm, reset=p.reset)
