@@ -42,6 +42,7 @@ import sys
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -208,6 +209,7 @@ class Lab:
         instant the frame shows). Before any row is logged: the live state, no window.
         ``at``: the step the History folder scrubbed to (the window then ends there)."""
         sim = self.sim
+        w: dict[str, np.ndarray] | None
         if at is not None:
             w = sim.window_until(at, max(seconds, sim.config.sim.dt))
             if len(w["t"]) == 0:
@@ -409,7 +411,7 @@ class LabStarter:
 
         self.cfg = cfg
         self._say = say or (lambda msg: None)
-        self._args = dict(window=window, speed=speed, playing=playing)
+        self._window, self._speed, self._playing = window, speed, playing  # the SimThread's
         self._fps = fps
         self._warm = warm_up or _warm_up
         self._record = warm_up is None  # only the real warm-up's time is remembered
@@ -470,7 +472,7 @@ class LabStarter:
             secs = time.perf_counter() - t
             if self._record:
                 _remember_warm_up(secs, self.compiling)
-            sim = SimThread(self.cfg, **self._args)
+            sim = SimThread(self.cfg, window=self._window, speed=self._speed, playing=self._playing)
             with self._lock:
                 if self._closed:
                     return
@@ -530,6 +532,7 @@ def serve(
     if not 0 <= int(port) <= 65535:
         raise ValueError(f"--port {port} is not allowed: a port in [0, 65535]")
     known = {name for name, _ in list_presets()}
+    cfg: LabConfig | Callable[[], LabConfig]
     if str(preset) in known:
         name, desc = str(preset), dict(list_presets())[str(preset)]
         cfg = lambda: load_preset(preset)  # noqa: E731  (checked on the start thread)

@@ -252,13 +252,16 @@ class SimThread:
             rows = self.engine.rows(n)
         return {name: rows[:, i] for i, name in enumerate(COLUMNS)}
 
-    def latest(self) -> dict[str, float]:
-        """The most recent logged row, plus the live state."""
+    def latest(self) -> dict[str, float | np.ndarray]:
+        """The most recent logged row (floats), plus the live state: the joint angles
+        ``q_now`` and ``q_local_now`` (arrays)."""
         with self._lock:
             rows = self.engine.rows(1)
             q = self.engine.st[0:3].copy()
             ql = self.engine.st[7:10].copy()
-        out = {name: float(rows[0, i]) for i, name in enumerate(COLUMNS)} if len(rows) else {}
+        out: dict[str, float | np.ndarray] = (
+            {name: float(rows[0, i]) for i, name in enumerate(COLUMNS)} if len(rows) else {}
+        )
         out["q_now"], out["q_local_now"] = q, ql
         return out
 
