@@ -63,8 +63,9 @@ def _say(line: str) -> None:
     print(f"haptic-lab: {line}", file=sys.stderr, flush=True)
 
 
-def one_line(msg: str) -> str:
-    """A message on one line (its lines joined by '; ')."""
+def one_line(msg: object) -> str:
+    """A message (``str(msg)``: a string or an exception) on one line (its lines joined by
+    '; ')."""
     parts = [p.strip() for p in str(msg).splitlines() if p.strip()]
     return "; ".join(parts) or "(no message)"
 

@@ -183,6 +183,7 @@ def write_replay(run: Run, out_dir, fps: float = FPS) -> Path:
         raise ValueError(f"--out {str(out)!r}: {str(dest)!r} exists and is not a folder")
     _check_fps(fps)
     tmp = Path(tempfile.mkdtemp(prefix=f".{REPLAY_DIR}.", suffix=".tmp", dir=out))
+    placed = False  # True once tmp is the replay folder (nothing to clean up)
     old = None
     try:
         _fill(tmp, run, fps)
@@ -195,9 +196,9 @@ def write_replay(run: Run, out_dir, fps: float = FPS) -> Path:
             if old is not None:  # put the older replay back
                 os.rename(old / REPLAY_DIR, dest)
             raise
-        tmp = None
+        placed = True
     finally:
-        if tmp is not None:
+        if not placed:
             shutil.rmtree(tmp, ignore_errors=True)
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
