@@ -30,10 +30,10 @@ echo "==> installing haptic-lab and the test tools into $VENV"
 echo "==> compiling the 1 kHz kernels (cached; the first time takes a minute)"
 "$VENV/bin/haptic-lab" compile
 
-echo "==> ruff format --check, ruff check, mypy haptic_model"
+echo "==> ruff format --check, ruff check, mypy haptic_model app"
 "$VENV/bin/ruff" format --check .
 "$VENV/bin/ruff" check .
-"$VENV/bin/mypy" haptic_model
+"$VENV/bin/mypy" haptic_model app
 
 echo "==> pytest (every tier: fast, slow, browser)"
 if [ "$#" -eq 0 ]; then
