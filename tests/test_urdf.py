@@ -400,3 +400,156 @@ def test_the_lab_poser_sends_only_the_frames_that_moved(dev):
         assert counter.message_counter == n + 3  # three orientations, no position
     finally:
         server.stop()
+
+
+# ------------------------------------------------------------------ what the poser sends viser
+
+
+class _Recorder:
+    """Stands in for one of ViserUrdf's joint frames: logs every pose the poser assigns it
+    (``(link, "wxyz" | "position", values)``, before viser's own skip of unchanged values),
+    then passes it on to the real frame. ``link`` is the frame's child link: the last part of
+    its scene node name."""
+
+    def __init__(self, frame, log: list) -> None:
+        object.__setattr__(self, "_frame", frame)
+        object.__setattr__(self, "_log", log)
+        object.__setattr__(self, "node", frame.name)
+        object.__setattr__(self, "link", frame.name.rsplit("/", 1)[-1])
+
+    def __setattr__(self, key: str, value) -> None:
+        self._log.append((self.link, key, tuple(float(v) for v in value)))
+        setattr(self._frame, key, value)
+
+
+@pytest.fixture
+def recorded():
+    """A UrdfPoser on a real (headless) ViserUrdf of the PHANToM whose joint frames log what
+    they are sent: (poser, log, {link: its scene node name})."""
+    import viser
+    from viser.extras import ViserUrdf
+
+    from haptic_lab.scene import UrdfPoser
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        vurdf = ViserUrdf(server, urdf_or_path=urdf_path(), root_node_name="/phantom")
+        log: list = []
+        vurdf._joint_frames = [_Recorder(f, log) for f in vurdf._joint_frames]
+        nodes = {r.link: r.node for r in vurdf._joint_frames}
+        yield UrdfPoser(vurdf), log, nodes
+    finally:
+        server.stop()
+
+
+def _latest(log: list) -> dict[str, dict[str, tuple]]:
+    """Link -> {"wxyz": ..., "position": ...}: the last value of each sent so far."""
+    out: dict[str, dict[str, tuple]] = {}
+    for link, key, value in log:
+        out.setdefault(link, {})[key] = value
+    return out
+
+
+def _from_wxyz(wxyz) -> np.ndarray:
+    """Rotation matrix of a quaternion read as (w, x, y, z), by scipy (which takes x, y, z, w:
+    the reordering is spelt out, so it holds on every scipy the package allows)."""
+    from scipy.spatial.transform import Rotation
+
+    w, x, y, z = wxyz
+    return Rotation.from_quat([x, y, z, w]).as_matrix()
+
+
+def _joint_values(dev: Phantom, q) -> dict[str, float]:
+    values = dev.urdf_joint_values(q)
+    return {name: values[name] for name in URDF_JOINTS}
+
+
+def _relative_transforms(urdf: yourdfpy.URDF, values: dict[str, float]) -> dict[str, np.ndarray]:
+    """yourdfpy's transform of each joint's child link in its parent link at ``values``."""
+    urdf.update_cfg(values)
+    return {j.child: urdf.get_transform(j.child, j.parent) for j in urdf.joint_map.values()}
+
+
+# every URDF joint turned (yaw 0.4, shoulder 0.3, elbow -0.97 rad; the crank and the coupler
+# mimic the elbow): an xyzw quaternion or an inverted (transposed) rotation cannot match
+Q_ALL_TURNED = np.array([0.4, 0.3, 0.9])
+
+
+@pytest.mark.timeout(120)
+def test_the_poser_sends_unit_wxyz_quaternions_that_put_every_link_where_yourdfpy_does(
+    urdf, dev, recorded
+):
+    """The orientations sent are wxyz quaternions of each joint's rotation (not its inverse):
+    rebuilt by scipy they give yourdfpy's joint transforms at the same joint values, and chained
+    along the scene nodes, each link's transform in base_link (forward kinematics)."""
+    poser, log, nodes = recorded
+    values = _joint_values(dev, Q_ALL_TURNED)
+    expected = _relative_transforms(urdf, values)
+    moving = [j.child for j in urdf.joint_map.values() if j.type != "fixed"]
+    assert len(moving) == 5
+    for link in moving:  # every moving joint's rotation is far from the identity
+        assert np.trace(expected[link][:3, :3]) < 3.0 - 0.05, link
+    poser.pose([values[n] for n in URDF_JOINTS])
+    sent = _latest(log)
+    assert set(sent) == set(expected) == set(nodes)
+    for link, T in expected.items():
+        wxyz = sent[link]["wxyz"]
+        # unit: the browser applies it without normalising
+        assert math.isclose(float(np.linalg.norm(wxyz)), 1.0, abs_tol=1e-12), link
+        np.testing.assert_allclose(_from_wxyz(wxyz), T[:3, :3], atol=1e-12, err_msg=link)
+        np.testing.assert_allclose(sent[link]["position"], T[:3, 3], atol=1e-15, err_msg=link)
+    root = "/phantom/visual"  # the base_link's node: each link's node is under it
+    for link, node in nodes.items():
+        assert node.startswith(root + "/"), node
+        T_base = np.eye(4)
+        for part in node[len(root) + 1 :].split("/"):
+            local = np.eye(4)
+            local[:3, :3] = _from_wxyz(sent[part]["wxyz"])
+            local[:3, 3] = sent[part]["position"]
+            T_base = T_base @ local
+        np.testing.assert_allclose(
+            T_base, urdf.get_transform(link, "base_link"), atol=1e-12, err_msg=link
+        )
+
+
+@pytest.mark.timeout(120)
+def test_moving_one_joint_sends_only_the_orientations_of_the_frames_it_turns(urdf, dev, recorded):
+    """After the first pose (every frame, position and orientation, once), the same joint
+    values send nothing, and moving one joint sends exactly the frames whose joint transform
+    yourdfpy says changed (that joint's own and its mimics': the links downstream follow
+    through the scene graph), each its orientation once and no position; the fixed tip frame
+    is never sent again. The frames sent are still where yourdfpy puts them."""
+    poser, log, nodes = recorded
+    values = _joint_values(dev, Q_ALL_TURNED)
+    poser.pose([values[n] for n in URDF_JOINTS])
+    assert sorted((link, key) for link, key, _ in log) == sorted(
+        (link, key) for link in nodes for key in ("wxyz", "position")
+    )
+    shown = _latest(log)  # what each frame holds: every value sent to it, the last one kept
+    before = _relative_transforms(urdf, values)
+    log.clear()
+    poser.pose([values[n] for n in URDF_JOINTS])
+    assert log == []
+    moved_by = {}
+    for name in URDF_JOINTS:
+        values = {**values, name: values[name] + 0.2}
+        after = _relative_transforms(urdf, values)
+        turned = {link for link in after if not np.allclose(after[link], before[link], atol=1e-12)}
+        log.clear()
+        poser.pose([values[n] for n in URDF_JOINTS])
+        assert sorted(link for link, _, _ in log) == sorted(turned), name
+        assert {key for _, key, _ in log} == {"wxyz"}, name
+        for link, pose in _latest(log).items():
+            shown[link].update(pose)
+        for link, T in after.items():  # nothing left where it was: every frame is right
+            np.testing.assert_allclose(
+                _from_wxyz(shown[link]["wxyz"]), T[:3, :3], atol=1e-12, err_msg=link
+            )
+            np.testing.assert_allclose(shown[link]["position"], T[:3, 3], atol=1e-15)
+        moved_by[name], before = turned, after
+    # the expectation above, spelt out for this URDF
+    assert moved_by == {
+        "yaw": {"turret"},
+        "shoulder": {"proximal_link"},
+        "elbow": {"distal_link", "crank_link", "coupler_link"},
+    }
