@@ -164,7 +164,7 @@ def simulate_with_progress(cfg, duration: float | None = None, progress: bool = 
             bar.update(k * dt)
             if k == 0 or eng.diverged:
                 break
-    run = eng.run()
+    run = eng.run(share=True)  # the engine ends here: the Run may keep its log
     if done < n and run.diverged:
         run.meta["stopped_at"] = float(run.t[-1])
     return run

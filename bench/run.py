@@ -125,6 +125,18 @@ def median_time(fn, repeats: int, setup=None) -> tuple[float, float]:
     return statistics.median(ts), statistics.median(cs)
 
 
+def cpu_model() -> str:
+    """The processor's model name (Linux /proc/cpuinfo): the figures depend on it, and the
+    machines a project runs on change."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return " ".join(line.split(":", 1)[1].split())
+    except OSError:
+        pass
+    return "cpu ?"
+
+
 def short_error(exc: BaseException) -> str:
     msg = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
     return f"{type(exc).__name__}: {msg}"[:110]
@@ -601,7 +613,8 @@ def main(argv=None) -> int:
     load = "/".join(f"{v:.1f}" for v in os.getloadavg()) if hasattr(os, "getloadavg") else "?"
     print(
         f"haptic-lab bench ({'quick, ' if args.quick else ''}median of {rep} unless noted; "
-        f"{os.cpu_count()} cores, load average {load}; python {sys.version.split()[0]}; "
+        f"{cpu_model()}, {os.cpu_count()} cores, load average {load}; "
+        f"python {sys.version.split()[0]}; "
         f"{time.perf_counter() - t_start:.0f} s)"
     )
     print(
@@ -614,7 +627,10 @@ def main(argv=None) -> int:
 
         atomic_write_text(
             Path(args.json),
-            json.dumps({"quick": args.quick, "repeats": rep, "figures": tab.as_json()}, indent=2)
+            json.dumps(
+                {"quick": args.quick, "repeats": rep, "cpu": cpu_model(), "figures": tab.as_json()},
+                indent=2,
+            )
             + "\n",
         )
         print(f"wrote {args.json}")

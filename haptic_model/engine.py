@@ -249,10 +249,21 @@ class Engine:
             return view.copy() if copy else view
         return np.concatenate([self.log[lo:], self.log[:hi]])
 
-    def run(self, last: int | None = None) -> Run:
-        """The logged span as a :class:`~haptic_model.run.Run` (what Download CSV exports)."""
+    def run(self, last: int | None = None, share: bool = False) -> Run:
+        """The logged span as a :class:`~haptic_model.run.Run` (what Download CSV exports).
+
+        The Run's columns are a copy of the log (one copy, column-major), unless ``share``:
+        then, where the span is one piece of the ring, they are views of the log itself
+        (strided), which saves a second log's memory and its page faults (a 10 s run's log is
+        4 MB, ~1000 pages that each cost the operating system a few microseconds the first
+        time they are written). ``share`` is for a caller that steps the engine no more, as
+        :func:`~haptic_model.simulation.simulate` does at its end: the next step or reset
+        would write into the Run."""
         data = self._rows(last, copy=False)
-        by_col = np.ascontiguousarray(data.T)  # one copy, column-major: the Run's own
+        if share and np.shares_memory(data, self.log):
+            by_col = data.T  # views of the log's columns
+        else:
+            by_col = np.ascontiguousarray(data.T)  # one copy, column-major: the Run's own
         cols = {name: by_col[i] for i, name in enumerate(COLUMNS)}
         meta = {
             "span": (float(data[0, 0]), float(data[-1, 0])) if len(data) else (0.0, 0.0),

@@ -59,7 +59,7 @@ def simulate(cfg: LabConfig, duration: float | None = None) -> Run:
             eng.rearm()
     if not eng.diverged:
         done += eng.step(n - eng.k)
-    run = eng.run()
+    run = eng.run(share=True)  # the engine ends here: the Run may keep its log
     run.config = cfg
     if done < n and run.diverged:
         run.meta["stopped_at"] = float(run.t[-1])

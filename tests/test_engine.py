@@ -416,6 +416,33 @@ def test_ring_buffer_smaller_than_run_keeps_last_rows_in_order():
     np.testing.assert_array_equal(last[:, 0], full.t[380:387])
 
 
+def test_a_shared_run_is_the_copied_run_and_only_simulate_shares_the_log():
+    """Engine.run(share=True) (what simulate and the CLI's run use, their engine ending
+    there) gives the very columns of the copying run(), as views of the log where the span
+    is one piece of the ring and as a copy where it wraps; a copied Run does not change when
+    the engine steps on (the live lab's exports), and simulate's Run holds no second log."""
+    cfg = load_preset("paper")
+    eng = Engine(cfg, capacity=300)
+    assert eng.step(250) == 250
+    copied, shared = eng.run(), eng.run(share=True)
+    assert not np.shares_memory(copied["t"], eng.log)
+    assert all(np.shares_memory(shared[c], eng.log) for c in COLUMNS)
+    for c in COLUMNS:
+        np.testing.assert_array_equal(shared[c], copied[c], err_msg=c)
+    before = {c: copied[c].copy() for c in COLUMNS}
+    eng.reset()
+    eng.step(50)
+    for c in COLUMNS:
+        np.testing.assert_array_equal(copied[c], before[c], err_msg=c)
+    assert eng.step(300) == 300  # 350 steps in a ring of 300: the span wraps
+    wrapped = eng.run(share=True)
+    assert not np.shares_memory(wrapped["t"], eng.log)
+    np.testing.assert_array_equal(wrapped.t, eng.run().t)
+    assert np.all(np.diff(wrapped.t) > 0)
+    run = simulate(cfg, duration=0.2)
+    assert run["t"].base is not None and run["t"].base.shape == (len(run), len(COLUMNS))
+
+
 @pytest.mark.parametrize("preset", ["texture", "guided"])
 def test_stepping_in_pieces_gives_the_rows_of_one_call_bit_for_bit(preset):
     """run_loop hands the geometry of the state a step ends in (trig, tip, surface, passive
