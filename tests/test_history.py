@@ -79,8 +79,17 @@ def test_restored_state_equals_the_logged_row_bit_for_bit(sim):
     with sim._lock:
         snap_ks = [s.k for s in sim._snaps]
     assert len(snap_ks) >= 3  # the periodic snapshots were taken
-    for k in (end - 1, 4 * SNAPSHOT_EVERY + 37, 2 * SNAPSHOT_EVERY + 1, 17):
-        assert k not in snap_ks[1:] or k == end - 1
+
+    def between(k: int) -> int:
+        """k, or the next step that is no snapshot: snapshots are taken at the end of the
+        first burst SNAPSHOT_EVERY steps after the last, so where they fall depends on the
+        wall clock (here once at 100, 201, 302, ...: 2 * SNAPSHOT_EVERY + 1 was one)."""
+        while k in snap_ks:
+            k += 1
+        assert k < end - 1
+        return k
+
+    for k in (end - 1, between(4 * SNAPSHOT_EVERY + 37), between(2 * SNAPSHOT_EVERY + 1), 17):
         restore(sim, k)
         q, qd = state_q_qd(sim)
         assert np.array_equal(q, logged[k, Q]), (k, q - logged[k, Q])
