@@ -1,7 +1,8 @@
 """The baseline laws (``controller.law``) against what their theory fixes, never their own output.
 
-* hybrid (Raibert-Craig): a PI force loop has zero steady-state force error for a constant f_d,
-  even when the feed-forward is wrong (an estimated Jacobian 10 % off);
+* hybrid (Raibert-Craig): the command is the selection-matrix form S F_p + S' F_f of Raibert and
+  Craig (numpy matrices at random states); a PI force loop has zero steady-state force error
+  for a constant f_d, even when the feed-forward is wrong (an estimated Jacobian 10 % off);
 * impedance (Hogan): at rest against a rigid surface the normal force is K times the depth of
   the rest point X_0 = X_d - n f_d / K below the tip (static f = K dx);
 * constant_alpha: with S_q held at 0 the error obeys de/dt = -alpha e once S_d has died out,
@@ -20,6 +21,37 @@ from haptic_model.presets import PresetError, apply_overrides
 from haptic_model.simulation import error_norm
 
 STILL = ["trajectory.omega=0.0", "trajectory.f2=0.0"]  # a fixed point and a constant f_d
+
+
+def test_hybrid_command_is_raibert_craigs_selection_form_at_random_states():
+    """The kernel's Cartesian command against Raibert-Craig's matrix form, built in numpy at
+    200 random states: in contact S [K_p (X_d - X) + K_v (Xdot_d - Xdot)] with S = I - n n^T,
+    plus -n [f_d + k_pf e_F + k_if I_F] - k_vf n n^T Xdot on the normal (S' = n n^T), e_F =
+    f_d - f_s; in free motion the PD on all three axes and no force channel. (The closed-loop
+    tests cannot see the selection or the damping's sign: the force integral hides both at
+    steady state.)"""
+    from haptic_model.hybrid import HY_KIF, HY_KP, HY_KPF, HY_KV, HY_KVF, hybrid_force
+
+    rng = np.random.default_rng(20261218)
+    for _ in range(200):
+        g = rng.uniform([100.0, 0.0, 0.0, 0.0, 0.0], [3000.0, 50.0, 1.0, 100.0, 20.0])
+        n = rng.normal(size=3)
+        n /= np.linalg.norm(n)
+        X, Xd = rng.uniform(-0.2, 0.2, 3), rng.uniform(-0.2, 0.2, 3)
+        V, Vd = rng.uniform(-0.5, 0.5, 3), rng.uniform(-0.5, 0.5, 3)
+        f_d, f_s, i_f = rng.uniform(0.0, 5.0), rng.uniform(0.0, 5.0), rng.uniform(-0.1, 0.1)
+        meas = (0.1, 0.2, 0.3, 0.0, 0.0, 0.0, *X, *V)
+        ref = (*Xd, *Vd, f_d)
+        pd = g[HY_KP] * (Xd - X) + g[HY_KV] * (Vd - V)
+        S, Sf = np.eye(3) - np.outer(n, n), np.outer(n, n)
+        e_f = f_d - f_s
+        want = S @ pd - n * (f_d + g[HY_KPF] * e_f + g[HY_KIF] * i_f) - g[HY_KVF] * Sf @ V
+        got = hybrid_force(g, 1.0, i_f, meas, ref, f_s, *n)
+        np.testing.assert_allclose(got[:3], want, rtol=1e-12, atol=1e-9)
+        assert got[3] == pytest.approx(e_f, abs=1e-15)
+        free = hybrid_force(g, 0.0, i_f, meas, ref, f_s, *n)
+        np.testing.assert_allclose(free[:3], pd, rtol=1e-12, atol=1e-12)
+        assert free[3] == 0.0
 
 
 @pytest.mark.parametrize("jac_err", [0.0, 0.1])

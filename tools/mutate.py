@@ -47,6 +47,7 @@ DEFAULT_TESTS = [
     "tests/test_step_kernels.py",
     "tests/test_sensors.py",
     "tests/test_compliant.py",
+    "tests/test_laws.py",
 ]
 DEFAULT_MARK = "not slow and not browser"
 
@@ -217,6 +218,49 @@ MUTANTS = [
         "    need = int(math.ceil(dt * rate))",
         "    need = int(math.ceil(dt * rate / 8.0))",
         "the compliant object's RK4 sub-steps 8x too few",
+    ),
+    # --- the baseline laws (hybrid.py: Raibert-Craig; impedance.py: Hogan)
+    Mutant(
+        "H1",
+        "haptic_model/hybrid.py",
+        "+ g[HY_KVF] * (vx * nx + vy * ny + vz * nz)",
+        "- g[HY_KVF] * (vx * nx + vy * ny + vz * nz)",
+        "sign of the hybrid law's active damping along the normal (k_vf)",
+    ),
+    Mutant(
+        "H2",
+        "haptic_model/hybrid.py",
+        "px, py, pz = px - pn * nx, py - pn * ny, pz - pn * nz",
+        "px, py, pz = px - 0.0 * pn * nx, py - 0.0 * pn * ny, pz - 0.0 * pn * nz",
+        "the hybrid law's selection S = I - n n^T dropped (the PD also acts along n in contact)",
+    ),
+    Mutant(
+        "H3",
+        "haptic_model/hybrid.py",
+        "    e_f = fd - f_s\n",
+        "    e_f = f_s - fd\n",
+        "sign of the hybrid law's force error e_F",
+    ),
+    Mutant(
+        "I1",
+        "haptic_model/impedance.py",
+        "return xd - s * nx, yd - s * ny, zd - s * nz",
+        "return xd + s * nx, yd + s * ny, zd + s * nz",
+        "the impedance law's rest point above the surface instead of f_d / K below it",
+    ),
+    Mutant(
+        "I2",
+        "haptic_model/impedance.py",
+        "fz = k * (z0 - z) + d * (vzd - vz)",
+        "fz = k * (z0 - z) + d * (vzd + vz)",
+        "sign of the tip velocity in the impedance law's damping (z)",
+    ),
+    Mutant(
+        "I3",
+        "haptic_model/impedance.py",
+        "        J[0] * fx + J[3] * fy + J[6] * fz,\n",
+        "        J[0] * fx + J[1] * fy + J[2] * fz,\n",
+        "the impedance law's tau_1 from J_hat's first row, not its column (J_hat, not J_hat^T)",
     ),
     # --- loop.py: the RK4 stages' trig from the sub-step's, the one solve for two torques
     Mutant(
