@@ -28,6 +28,9 @@ def test_every_planted_bug_targets_exactly_one_place_in_the_current_source():
         "haptic_model/contact.py",
         "haptic_model/tbg.py",
         "haptic_model/controllers.py",
+        "haptic_model/surfaces.py",
+        "haptic_model/mesh_sdf.py",
+        "haptic_model/trajectories.py",
     } <= files
     assert len(tool.MUTANTS) >= 12
 

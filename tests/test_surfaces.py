@@ -144,6 +144,24 @@ def test_analytic_phi_closed_forms():
         assert math.isclose(s["wavy"].phi(x), x[2] - hgt, abs_tol=1e-15)
 
 
+def test_plane_and_wavy_phi_are_their_closed_forms_wherever_they_are_placed():
+    # point / origin off every axis: phi is measured from them, not from the world's origin
+    rng = np.random.default_rng(9)
+    for _ in range(20):
+        p0 = rng.uniform(-0.2, 0.2, 3)
+        n = rng.normal(size=3)
+        plane = Plane(point=tuple(p0), normal=tuple(n))
+        n = n / np.linalg.norm(n)
+        a, lx, ly = rng.uniform(0.001, 0.01), rng.uniform(0.02, 0.1), rng.uniform(0.02, 0.1)
+        wavy = Wavy(origin=tuple(p0), amplitude=a, wavelength_x=lx, wavelength_y=ly)
+        for x in p0 + rng.uniform(-0.1, 0.1, (10, 3)):
+            assert math.isclose(plane.phi(x), n @ (x - p0), abs_tol=1e-15)
+            hgt = p0[2] + a * np.sin(2 * np.pi * (x[0] - p0[0]) / lx) * np.cos(
+                2 * np.pi * (x[1] - p0[1]) / ly
+            )
+            assert math.isclose(wavy.phi(x), x[2] - hgt, abs_tol=1e-15)
+
+
 def test_sphere_phi_is_exactly_the_distance():
     s = Sphere(center=(0.1, -0.05, -0.2), radius=0.04)
     rng = np.random.default_rng(4)

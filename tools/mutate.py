@@ -34,10 +34,14 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# in the order that stops most mutants soonest (-x) with the least compiling: the controller
-# against its matrix form, the contact and device kernels against their numpy forms, the engine
-# against the independent reference (plant and controller), then the closed-loop physics
+# in the order that stops most mutants soonest (-x) with the least compiling: the desired
+# trajectory against its documented law (a fraction of a second), the controller against its
+# matrix form, the contact and device kernels against their numpy forms (the contact's also
+# catch the analytic surfaces' bugs), the engine against the independent reference (plant and
+# controller), then the closed-loop physics; last the surfaces against finite differences and
+# closed forms (~6 s, building mesh grids), which alone catch the mesh kernel's bugs
 DEFAULT_TESTS = [
+    "tests/test_trajectories.py",
     "tests/test_control_reference.py",
     "tests/test_contact.py",
     "tests/test_device.py",
@@ -47,6 +51,7 @@ DEFAULT_TESTS = [
     "tests/test_step_kernels.py",
     "tests/test_sensors.py",
     "tests/test_compliant.py",
+    "tests/test_surfaces.py",
 ]
 DEFAULT_MARK = "not slow and not browser"
 
@@ -271,6 +276,87 @@ MUTANTS = [
         "* (tr - tr_along * (v_t * v_t / s2))",
         "* (tr + tr_along * (v_t * v_t / s2))",
         "sign of the sliding direction's credit (more sub-steps than the bound asks)",
+    ),
+    # --- surfaces.py: the analytic surfaces' phi, gradient and Hessian (test_surfaces checks
+    # them against finite differences and closed forms, at points off the origin's axes)
+    Mutant(
+        "F1",
+        "haptic_model/surfaces.py",
+        "        -ux * uy * inv,\n",
+        "        ux * uy * inv,\n",
+        "sign of the sphere's Hessian xy entry",
+    ),
+    Mutant(
+        "F2",
+        "haptic_model/surfaces.py",
+        "hx, hy = a * kx * cu * cv, -a * ky * su * sv",
+        "hx, hy = a * kx * cu * cv, -a * su * sv",
+        "wavy gradient's y entry without the wavenumber k_y (not d phi / dy)",
+    ),
+    Mutant(
+        "F3",
+        "haptic_model/surfaces.py",
+        "ny * (y - sp[SP_P + 1])",
+        "ny * y",
+        "plane's phi measured from y = 0, not from its point's y (gradient still right)",
+    ),
+    Mutant(
+        "F4",
+        "haptic_model/surfaces.py",
+        "ky * (y - sp[SP_P + 1])",
+        "ky * y",
+        "wavy phi's phase along y from y = 0, not from its origin's y",
+    ),
+    # --- mesh_sdf.py: the tricubic spline kernel and its extension outside the sampled box
+    Mutant(
+        "M1",
+        "haptic_model/mesh_sdf.py",
+        "        fxy = -ux * uy * id_",
+        "        fxy = ux * uy * id_",
+        "sign of the distance term's Hessian xy entry outside a corner of the box",
+    ),
+    Mutant(
+        "M2",
+        "haptic_model/mesh_sdf.py",
+        "max(x - (o + (n - 1) * h), 0.0)",
+        "max(x - (o + n * h), 0.0)",
+        "the box's upper face one grid step too far out (phi jumps there)",
+    ),
+    Mutant(
+        "M3",
+        "haptic_model/mesh_sdf.py",
+        "    out[-1] = 2.0 * c[-1] - c[-2]",
+        "    out[-1] = c[-1]",
+        "the upper ghost coefficient without the natural end condition",
+    ),
+    # --- trajectories.py: X_d, Xdot_d and f_d of the kernel desired()
+    Mutant(
+        "P1",
+        "haptic_model/trajectories.py",
+        "-r * w * sw, r * w * cw, vzd, fd",
+        "-r * sw, r * w * cw, vzd, fd",
+        "the circle's x velocity without omega (not the derivative of x_d)",
+    ),
+    Mutant(
+        "P2",
+        "haptic_model/trajectories.py",
+        "            vzd = z2 * w2 * math.cos(w2 * t)",
+        "            vzd = z2 * math.cos(w2 * t)",
+        "the z sinusoid's velocity without omega2",
+    ),
+    Mutant(
+        "P3",
+        "haptic_model/trajectories.py",
+        "            fd += tp[TP_F2] * math.sin(w3 * t)",
+        "            fd += tp[TP_F2] * math.cos(w3 * t)",
+        "f_d = f1 + f2 cos(w3 t) instead of the paper's f1 + f2 sin(w3 t)",
+    ),
+    Mutant(
+        "P4",
+        "haptic_model/trajectories.py",
+        "        dx * dxi,\n        dy * dxi,",
+        "        dx * xi,\n        dy * dxi,",
+        "a waypoint segment's x velocity from the blend xi, not its rate",
     ),
 ]
 
