@@ -260,7 +260,7 @@ class Engine:
         :func:`~haptic_model.simulation.simulate` does at its end: the next step or reset
         would write into the Run."""
         data = self._rows(last, copy=False)
-        if share and np.shares_memory(data, self.log):
+        if share and np.may_share_memory(data, self.log):  # a view (one piece of the ring)
             by_col = data.T  # views of the log's columns
         else:
             by_col = np.ascontiguousarray(data.T)  # one copy, column-major: the Run's own
